@@ -1,0 +1,19 @@
+"""focusnav: passive obstacle avoidance for mobile robots by depth from focus.
+
+A rebuild of Nourbakhsh, Andre, Tomasi and Genesereth, "Mobile robot obstacle avoidance
+via depth from focus" (Robotics and Autonomous Systems, 1997).
+"""
+
+from focusnav._util import ConfigError, FocusnavError, InputError
+from focusnav.rig import Rig, blur_diameter_m
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ConfigError",
+    "FocusnavError",
+    "InputError",
+    "Rig",
+    "__version__",
+    "blur_diameter_m",
+]

@@ -1,0 +1,3 @@
+from focusnav.cli import main
+
+raise SystemExit(main())

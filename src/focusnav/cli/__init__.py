@@ -1,0 +1,69 @@
+"""The ``focusnav`` command line: ``main(argv) -> int``.
+
+Exit codes: 0 ok, 1 unsafe or fault found, 2 bad input. Errors go to stderr prefixed
+with the program name, never as a traceback.
+
+Each sub-command lives in its own module exposing ``register(subparsers)`` (which adds
+its parser and sets ``func`` to a callable ``(args) -> int``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from focusnav._util import FocusnavError
+
+PROG = "focusnav"
+
+# Sub-command modules, in the order ``focusnav --help`` lists them.
+_COMMANDS: list[str] = [
+]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="Obstacle avoidance by depth from focus.")
+    from focusnav import __version__
+
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in _COMMANDS:
+        importlib.import_module(f"focusnav.cli.{name}").register(sub)
+    return parser
+
+
+def error(message: str) -> int:
+    """Print ``focusnav: error: message`` on stderr and return exit code 2."""
+    print(f"{PROG}: error: {message}", file=sys.stderr)
+    return 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    except SystemExit as exc:  # argparse: --help (0) or usage error (2)
+        return int(exc.code or 0)
+    if getattr(args, "func", None) is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return int(args.func(args))
+    except FocusnavError as exc:
+        return error(str(exc))
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
