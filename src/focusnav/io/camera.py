@@ -1,0 +1,241 @@
+"""Live cameras through OpenCV, paired by timestamp."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from focusnav._util import InputError
+from focusnav.io.stack import (
+    FrameSource,
+    Layout,
+    Stack,
+    StampPairer,
+    bgr_to_grey,
+    bgr_to_planes,
+    check_layout,
+)
+
+__all__ = ["CameraSource", "FocusReport", "NoCameraError", "quiet_opencv"]
+
+Device = int | str
+
+
+class NoCameraError(InputError):
+    """A camera device could not be opened (absent, busy, or no permission)."""
+
+
+def quiet_opencv() -> None:
+    """Silence OpenCV's own log lines (it warns on stderr for every absent device)."""
+    import cv2
+
+    logging = getattr(getattr(cv2, "utils", None), "logging", None)
+    if logging is not None:
+        logging.setLogLevel(logging.LOG_LEVEL_SILENT)
+
+
+@dataclass(frozen=True)
+class FocusReport:
+    """What the driver did with the focus settings of one camera.
+
+    Attributes
+    ----------
+    device : int or str
+    autofocus_off : bool
+        ``CAP_PROP_AUTOFOCUS = 0`` was accepted and reads back 0.
+    focus_requested : float or None
+        Driver focus value asked for (None: not asked).
+    focus_read : float or None
+        What the driver reports after setting (None: the property cannot be read).
+    focus_took : bool or None
+        The driver accepted the value and reads it back within 0.5 (None: not asked).
+    """
+
+    device: Device
+    autofocus_off: bool
+    focus_requested: float | None
+    focus_read: float | None
+    focus_took: bool | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "device": self.device,
+            "autofocus_off": self.autofocus_off,
+            "focus_requested": self.focus_requested,
+            "focus_read": self.focus_read,
+            "focus_took": self.focus_took,
+        }
+
+
+def _set_focus(cap: Any, value: float) -> tuple[float | None, bool]:
+    import cv2
+
+    accepted = bool(cap.set(cv2.CAP_PROP_FOCUS, float(value)))
+    read = float(cap.get(cv2.CAP_PROP_FOCUS))
+    # OpenCV returns 0 or -1 for properties a backend does not have.
+    readable = math.isfinite(read) and not (read in (0.0, -1.0) and value not in (0.0, -1.0))
+    took = accepted and readable and abs(read - float(value)) <= 0.5
+    return (read if readable else None), took
+
+
+class CameraSource(FrameSource):
+    """Stacks from live OpenCV cameras (or anything ``cv2.VideoCapture`` opens).
+
+    Each device is opened, autofocus is switched off and the manual focus set where the
+    driver allows it (see :attr:`focus_reports`: many UVC drivers ignore one or both).
+    Frames are grabbed from every camera back to back, stamped with ``clock()`` as each
+    grab returns, and grouped by :class:`~focusnav.io.stack.StampPairer` with ``slop``:
+    frames without partners are dropped and counted.
+
+    Parameters
+    ----------
+    devices : sequence of int or str
+        Device indices (``0``), device paths or URLs, nearest focus first. One device with
+        ``layout="rgb"`` (three cameras multiplexed in its channels) or for a sweep.
+    layout : {"mono", "rgb"}
+    focus : sequence of float, optional
+        Driver focus value per device (``CAP_PROP_FOCUS`` units, driver-specific).
+    slop : float, seconds
+        Largest spread of grab times within one stack (default 0.02).
+    clock : callable () -> float, seconds
+        Time source for the stamps (default ``time.monotonic``).
+    size : (int, int), optional
+        Requested frame width and height, pixels.
+    buffer_size : int
+        Driver frame buffer (1: always the freshest frame, where supported).
+    max_failures : int
+        Consecutive failed grabs of one camera before the source gives up (its iteration
+        ends and :attr:`error` says why).
+
+    Raises
+    ------
+    NoCameraError
+        When a device cannot be opened.
+    """
+
+    def __init__(
+        self,
+        devices: Sequence[Device],
+        *,
+        layout: Layout = "mono",
+        focus: Sequence[float] | None = None,
+        slop: float = 0.02,
+        clock: Callable[[], float] = time.monotonic,
+        size: tuple[int, int] | None = None,
+        buffer_size: int = 1,
+        max_failures: int = 5,
+    ) -> None:
+        super().__init__()
+        import cv2
+
+        self.layout = check_layout(layout)
+        self.devices = list(devices)
+        if not self.devices:
+            raise InputError("devices: expected at least one camera, got none")
+        if self.layout == "rgb" and len(self.devices) != 1:
+            raise InputError(
+                f"devices: an RGB-multiplexed camera is one device, got {self.devices}"
+            )
+        if focus is not None and len(focus) != len(self.devices):
+            raise InputError(
+                f"focus: expected one value per device ({len(self.devices)}), got {len(focus)}"
+            )
+        self.clock = clock
+        self.max_failures = int(max_failures)
+        self.error: str | None = None
+        self.n = 3 if self.layout == "rgb" else len(self.devices)
+        self._pairer = StampPairer(
+            len(self.devices), slop=slop, names=[f"camera {d}" for d in self.devices]
+        )
+        quiet_opencv()
+        self._caps: list[Any] = []
+        self.focus_reports: list[FocusReport] = []
+        for k, device in enumerate(self.devices):
+            cap = cv2.VideoCapture(device)
+            if not cap.isOpened():
+                self.close()
+                raise NoCameraError(f"no camera at device {device!r} (OpenCV could not open it)")
+            self._caps.append(cap)
+            if size is not None:
+                cap.set(cv2.CAP_PROP_FRAME_WIDTH, int(size[0]))
+                cap.set(cv2.CAP_PROP_FRAME_HEIGHT, int(size[1]))
+            cap.set(cv2.CAP_PROP_BUFFERSIZE, int(buffer_size))
+            af_set = bool(cap.set(cv2.CAP_PROP_AUTOFOCUS, 0))
+            af_off = af_set and float(cap.get(cv2.CAP_PROP_AUTOFOCUS)) == 0.0
+            requested = None if focus is None else float(focus[k])
+            read: float | None = None
+            took: bool | None = None
+            if requested is not None:
+                read, took = _set_focus(cap, requested)
+            self.focus_reports.append(FocusReport(device, af_off, requested, read, took))
+
+    def set_focus(self, value: float) -> bool:
+        """Set the focus of a single-device source (used by a focus sweep); True if it took."""
+        if len(self._caps) != 1:
+            raise InputError("set_focus: only a single-camera source can sweep its focus")
+        return _set_focus(self._caps[0], value)[1]
+
+    @property
+    def pairing_dropped(self) -> list[int]:
+        """Frames dropped per camera for want of partners within ``slop``."""
+        return list(self._pairer.dropped)
+
+    def _grab(self, k: int) -> tuple[float, np.ndarray] | None:
+        cap = self._caps[k]
+        if not cap.grab():
+            return None
+        stamp = float(self.clock())
+        ok, frame = cap.retrieve()
+        if not ok or frame is None:
+            return None
+        return stamp, frame
+
+    def __iter__(self) -> Iterator[Stack]:
+        index = 0
+        failures = [0] * len(self._caps)
+        while self._caps:
+            for k in range(len(self._caps)):
+                got = self._grab(k)
+                if got is None:
+                    failures[k] += 1
+                    if failures[k] >= self.max_failures:
+                        self.error = (
+                            f"camera {self.devices[k]!r} delivered no frame in "
+                            f"{failures[k]} consecutive grabs"
+                        )
+                        self.note(self.error)
+                        return
+                    continue
+                failures[k] = 0
+                for pair in self._pairer.push(k, got[0], got[1]):
+                    yield self._stack(pair, index)
+                    index += 1
+            self.dropped = sum(self._pairer.dropped)
+
+    def _stack(self, pair: tuple[tuple[float, Any], ...], index: int) -> Stack:
+        self.dropped = sum(self._pairer.dropped)
+        if self.layout == "rgb":
+            stamp, frame = pair[0]
+            return Stack(
+                images=bgr_to_planes(frame, what=f"camera {self.devices[0]!r}"),
+                stamps=np.full(3, stamp),
+                index=index,
+            )
+        planes = [
+            bgr_to_grey(f, what=f"camera {d!r}")
+            for (_, f), d in zip(pair, self.devices, strict=True)
+        ]
+        shapes = {p.shape for p in planes}
+        if len(shapes) != 1:
+            raise InputError(f"cameras deliver different frame sizes: {sorted(shapes)}")
+        return Stack(images=np.stack(planes), stamps=np.array([s for s, _ in pair]), index=index)
+
+    def close(self) -> None:
+        for cap in self._caps:
+            cap.release()
+        self._caps = []
