@@ -5,14 +5,17 @@ via depth from focus" (Robotics and Autonomous Systems, 1997).
 """
 
 from focusnav._util import ConfigError, FocusnavError, InputError
+from focusnav.control import Command, PaperController
 from focusnav.rig import Rig, blur_diameter_m
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "Command",
     "ConfigError",
     "FocusnavError",
     "InputError",
+    "PaperController",
     "Rig",
     "__version__",
     "blur_diameter_m",
