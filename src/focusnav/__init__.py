@@ -6,17 +6,31 @@ via depth from focus" (Robotics and Autonomous Systems, 1997).
 
 from focusnav._util import ConfigError, FocusnavError, InputError
 from focusnav.control import Command, PaperController
+from focusnav.perception import (
+    INVALID,
+    MEASURES,
+    UNKNOWN,
+    DepthMap,
+    GainNormalisation,
+    depth_map,
+)
 from focusnav.rig import Rig, blur_diameter_m
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Command",
+    "INVALID",
+    "MEASURES",
+    "UNKNOWN",
     "ConfigError",
+    "DepthMap",
     "FocusnavError",
+    "GainNormalisation",
     "InputError",
     "PaperController",
     "Rig",
     "__version__",
     "blur_diameter_m",
+    "depth_map",
 ]

@@ -1,0 +1,352 @@
+"""``depth_map``: a focal stack in, a coarse depth map out (the paper's vision module)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from focusnav._util import ConfigError, InputError, did_you_mean
+from focusnav.perception import _measures
+from focusnav.perception._measures import MEASURES
+
+if TYPE_CHECKING:
+    from focusnav.perception._normalise import GainNormalisation
+
+__all__ = ["INVALID", "MEASURES", "UNKNOWN", "DepthMap", "depth_map"]
+
+#: Label of a cell whose depth cannot be judged (too little texture or too small a margin).
+UNKNOWN: int = -1
+#: Label of a cell whose input is unusable (non-finite, saturated or dark pixels).
+INVALID: int = -2
+
+#: Supported pixel types.
+_DTYPES = (np.dtype(np.uint8), np.dtype(np.uint16), np.dtype(np.float32), np.dtype(np.float64))
+_MIN_REGION = 3  # pixels per region side: every measure then has at least one term
+
+_DEFAULTS: dict[str, float | None] = {
+    "noise_sigma": 1.0,
+    "min_margin": 1.03,
+    "saturation_level": None,
+    "dark_level": None,
+    "max_clipped_fraction": 0.5,
+}
+
+
+@dataclass(frozen=True)
+class DepthMap:
+    """A coarse depth map: one label per grid cell, with the evidence behind it.
+
+    Attributes
+    ----------
+    labels : (rows, cols) ndarray of int8
+        ``n - 1`` where the nearest-focused image is sharpest ... ``0`` where the farthest is
+        (for ``n = 3``: 2 close, 1 medium, 0 far, as in the paper); :data:`UNKNOWN` (-1) for
+        too little texture or too small a margin; :data:`INVALID` (-2) for unusable input.
+        Row 0 is the top of the image, column 0 its left.
+    sharpness : (n, rows, cols) ndarray of float64
+        Region sharpness of each image (nearest focus first), in the measure's units.
+    margin : (rows, cols) ndarray of float64
+        Winner over runner-up sharpness (>= 1; ``inf`` if the runner-up is 0); ``nan`` where
+        the cell is INVALID.
+    measure : str
+        Focus measure used.
+    grid : (int, int)
+        ``(rows, cols)``.
+
+    The arrays are read-only.
+    """
+
+    labels: NDArray[np.int8]
+    sharpness: NDArray[np.float64]
+    margin: NDArray[np.float64]
+    measure: str
+    grid: tuple[int, int]
+
+    def __post_init__(self) -> None:
+        for a in (self.labels, self.sharpness, self.margin):
+            a.flags.writeable = False
+
+    @property
+    def n_images(self) -> int:
+        """Number of images (focus settings) the map was computed from."""
+        return int(self.sharpness.shape[0])
+
+    def symbols(self) -> dict[int, str]:
+        """Character used by :meth:`__str__` for each label value."""
+        n = self.n_images
+        names = {2: "NF", 3: "CMF"}.get(n)
+        out = {UNKNOWN: "?", INVALID: "X"}
+        for label in range(n):
+            if names is not None:
+                out[label] = names[n - 1 - label]
+            else:
+                out[label] = np.base_repr(label, 36) if label < 36 else "+"
+        return out
+
+    def __str__(self) -> str:
+        sym = self.symbols()
+        return "\n".join(" ".join(sym[int(v)] for v in row) for row in self.labels)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict: ``labels``, ``margin``, ``sharpness`` (``null`` where not finite),
+        ``measure``, ``grid``, ``n_images``."""
+        return {
+            "labels": self.labels.tolist(),
+            "margin": _jsonable(self.margin),
+            "sharpness": _jsonable(self.sharpness),
+            "measure": self.measure,
+            "grid": list(self.grid),
+            "n_images": self.n_images,
+        }
+
+
+def _jsonable(a: NDArray[np.float64]) -> Any:
+    obj = a.astype(object)
+    obj[~np.isfinite(a)] = None
+    return obj.tolist()
+
+
+# ------------------------------------------------------------------------ validation
+def _check_options(options: dict[str, Any]) -> dict[str, Any]:
+    opts: dict[str, Any] = dict(_DEFAULTS)
+    for key, value in options.items():
+        if key not in _DEFAULTS:
+            raise ConfigError(
+                f"depth_map: unknown option {key!r}{did_you_mean(key, _DEFAULTS)}; "
+                f"known options: {', '.join(_DEFAULTS)}"
+            )
+        if value is None and key in ("saturation_level", "dark_level"):
+            continue
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key}: expected a number, got {value!r}") from None
+        if not math.isfinite(v):
+            raise ConfigError(f"{key}: expected a finite number, got {value!r}")
+        opts[key] = v
+    if opts["noise_sigma"] is not None and opts["noise_sigma"] < 0:
+        raise ConfigError(f"noise_sigma: expected >= 0 DN, got {opts['noise_sigma']!r}")
+    if opts["min_margin"] is not None and opts["min_margin"] < 1:
+        raise ConfigError(f"min_margin: expected >= 1 (a ratio), got {opts['min_margin']!r}")
+    frac = opts["max_clipped_fraction"]
+    if frac is not None and not 0 <= frac <= 1:
+        raise ConfigError(f"max_clipped_fraction: expected a fraction in [0, 1], got {frac!r}")
+    return opts
+
+
+def _check_grid(grid: Any) -> tuple[int, int]:
+    try:
+        rows, cols = grid
+    except (TypeError, ValueError):
+        raise ConfigError(f"grid: expected (rows, cols), got {grid!r}") from None
+    for v in (rows, cols):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+            raise ConfigError(f"grid: expected (rows, cols) of positive integers, got {grid!r}")
+    return int(rows), int(cols)
+
+
+def _check_measure(measure: Any) -> str:
+    if not isinstance(measure, str) or measure not in MEASURES:
+        hint = did_you_mean(measure, MEASURES) if isinstance(measure, str) else ""
+        raise ConfigError(
+            f"measure: unknown focus measure {measure!r}{hint}; expected one of "
+            f"{', '.join(MEASURES)}"
+        )
+    return measure
+
+
+def _check_dtype(name: str, dtype: np.dtype[Any]) -> None:
+    if dtype not in _DTYPES:
+        raise InputError(
+            f"{name}: unsupported dtype {dtype.name}; expected uint8, uint16, float32 or float64"
+        )
+
+
+def check_images(images: Any) -> list[NDArray[Any]]:
+    """Validate a focal stack and return it as a list of 2-D arrays (views, never copies).
+
+    Raises
+    ------
+    InputError
+        Naming the argument (``images`` or ``images[i]``), what was expected and what came.
+    """
+    if isinstance(images, np.ndarray):
+        if images.ndim != 3:
+            raise InputError(
+                f"images: expected a sequence of 2-D images or an (n, H, W) array, got an "
+                f"array of shape {images.shape}"
+            )
+        _check_dtype("images", images.dtype)
+        stack: list[NDArray[Any]] = list(images)
+    elif isinstance(images, str | bytes) or not isinstance(images, Sequence):
+        raise InputError(
+            f"images: expected a sequence of 2-D images or an (n, H, W) array, got "
+            f"{type(images).__name__}"
+        )
+    else:
+        stack = []
+        for i, im in enumerate(images):
+            a = im if isinstance(im, np.ndarray) else np.asarray(im)
+            if a.ndim != 2:
+                raise InputError(f"images[{i}]: expected a 2-D image, got shape {a.shape}")
+            _check_dtype(f"images[{i}]", a.dtype)
+            stack.append(a)
+    if len(stack) < 2:
+        raise InputError(
+            f"images: expected at least 2 images (nearest focus first), got {len(stack)}"
+        )
+    if len(stack) > 127:
+        raise InputError(f"images: at most 127 images fit an int8 label, got {len(stack)}")
+    first = stack[0]
+    if first.size == 0:
+        raise InputError(f"images[0]: empty image of shape {first.shape}")
+    for i, a in enumerate(stack[1:], start=1):
+        if a.shape != first.shape:
+            raise InputError(
+                f"images[{i}]: expected shape {first.shape} like images[0], got {a.shape}"
+            )
+        if a.dtype != first.dtype:
+            raise InputError(
+                f"images[{i}]: expected dtype {first.dtype.name} like images[0], got {a.dtype.name}"
+            )
+    return stack
+
+
+def full_scale(dtype: np.dtype[Any]) -> float:
+    """Full-scale value in DN: 65535 for uint16, else 255 (floats are taken as 8-bit DN)."""
+    return 65535.0 if dtype == np.uint16 else 255.0
+
+
+# ------------------------------------------------------------------------- the map
+def depth_map(
+    images: Sequence[NDArray[Any]] | NDArray[Any],
+    *,
+    grid: tuple[int, int] = (5, 8),
+    measure: str = "sad",
+    normalisation: GainNormalisation | None = None,
+    **options: Any,
+) -> DepthMap:
+    """Label each grid region with the image (focus setting) in which it is sharpest.
+
+    Parameters
+    ----------
+    images : sequence of n >= 2 (H, W) ndarrays, or (n, H, W) ndarray
+        The focal stack, **nearest focus first**. uint8, uint16, float32 or float64, all of
+        the same shape and dtype; floats are taken as-is in DN (e.g. 0-255). Any memory
+        layout (non-contiguous, read-only, memmap); never modified.
+    grid : (rows, cols), default (5, 8)
+        Region grid (the paper's 8 columns x 5 rows). Region edges fall at ``r*H//rows`` and
+        ``c*W//cols``; every region must be at least 3 x 3 pixels.
+    measure : str, default "sad"
+        Focus measure, one of :data:`MEASURES` (see :mod:`focusnav.perception._measures`
+        for the exact terms of each and which pixel pairs belong to a region).
+    normalisation : GainNormalisation, optional
+        Per-camera gain/offset correction applied before measuring (saturation and
+        darkness are judged on the raw pixels).
+    **options
+        noise_sigma : float, DN, default 1.0
+            Sensor noise; a cell is UNKNOWN when every image's sharpness is below the
+            expected sharpness of pure Gaussian noise of this sigma (scaled by the
+            normalisation gain of each camera).
+        min_margin : float, default 1.03
+            A cell is UNKNOWN when winner / runner-up < this ratio.
+        saturation_level : float, DN, default full scale (255; 65535 for uint16)
+            A pixel at or above it counts as clipped.
+        dark_level : float, DN, default 2/255 of full scale (2; 514 for uint16)
+            A pixel at or below it counts as clipped.
+        max_clipped_fraction : float, default 0.5
+            A cell is INVALID when more than this fraction of its pixels is clipped in any
+            image. Any non-finite pixel makes its cell INVALID.
+
+    Returns
+    -------
+    DepthMap
+
+    Raises
+    ------
+    InputError
+        Bad images (naming ``images`` or ``images[i]``).
+    ConfigError
+        Bad grid, measure or option.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> sharp = rng.integers(0, 256, (30, 40)).astype(np.float64)
+    >>> soft = (sharp + np.roll(sharp, 1, 0) + np.roll(sharp, 1, 1)) / 3
+    >>> print(depth_map([sharp, soft], grid=(1, 2)))
+    N N
+    """
+    opts = _check_options(options)
+    rows, cols = _check_grid(grid)
+    measure = _check_measure(measure)
+    stack = check_images(images)
+    n = len(stack)
+    h, w = stack[0].shape
+    if h < _MIN_REGION * rows or w < _MIN_REGION * cols:
+        raise InputError(
+            f"images: shape {(h, w)} is too small for grid {(rows, cols)}: each region needs "
+            f"at least {_MIN_REGION} x {_MIN_REGION} pixels"
+        )
+    re = _measures.region_edges(h, rows)
+    ce = _measures.region_edges(w, cols)
+    dtype = stack[0].dtype
+    fs = full_scale(dtype)
+    sat = fs if opts["saturation_level"] is None else opts["saturation_level"]
+    dark = 2.0 * fs / 255.0 if opts["dark_level"] is None else opts["dark_level"]
+    sigma = np.full(n, opts["noise_sigma"], dtype=np.float64)
+
+    if normalisation is not None:
+        work: Sequence[NDArray[Any]] | NDArray[np.float64] = normalisation.apply(stack)
+        sigma = sigma * normalisation.gain
+    else:
+        work = stack
+
+    area = (np.diff(re)[:, None] * np.diff(ce)[None, :]).astype(np.float64)
+    sharp = np.empty((n, rows, cols), dtype=np.float64)
+    bad = np.zeros((rows, cols), dtype=bool)
+    for k in range(n):
+        raw = stack[k]
+        clipped = (raw >= sat) | (raw <= dark)
+        bad |= _measures.region_counts(clipped, re, ce) > opts["max_clipped_fraction"] * area
+        sharp[k] = _measures.region_sharpness(work[k], measure, re, ce)
+        if work[k].dtype.kind == "f":
+            nonfinite = ~np.isfinite(work[k])
+            bad |= _measures.region_counts(nonfinite, re, ce) > 0
+    if measure == "glvn":
+        means = np.stack([_measures.region_means(work[k], re, ce) for k in range(n)])
+        floor = _measures.noise_floor(measure, sigma, re, ce, means)
+    else:
+        floor = _measures.noise_floor(measure, sigma, re, ce)
+    return _classify(sharp, floor, bad, opts["min_margin"], measure, (rows, cols))
+
+
+def _classify(
+    sharp: NDArray[np.float64],
+    floor: NDArray[np.float64],
+    bad: NDArray[np.bool_],
+    min_margin: float | None,
+    measure: str,
+    grid: tuple[int, int],
+) -> DepthMap:
+    """Turn region sharpness into labels and margins."""
+    n = sharp.shape[0]
+    bad = bad | ~np.isfinite(sharp).all(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        clean = np.where(bad, 0.0, sharp)
+        winner = np.argmax(clean, axis=0)  # first maximum: a tie goes to the nearer focus
+        best = np.max(clean, axis=0)
+        runner = np.partition(clean, n - 2, axis=0)[n - 2]
+        margin = best / runner
+    labels = (n - 1 - winner).astype(np.int8)
+    unknown = (clean < floor).all(axis=0) | ~(margin >= (min_margin or 1.0))
+    labels[unknown] = UNKNOWN
+    labels[bad] = INVALID
+    margin[bad] = np.nan
+    return DepthMap(labels=labels, sharpness=sharp, margin=margin, measure=measure, grid=grid)

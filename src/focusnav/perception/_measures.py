@@ -1,0 +1,233 @@
+"""Focus measures summed per grid region (plain NumPy implementation).
+
+Every measure is a sum (or, for ``glvn``, a statistic of sums) over the terms that lie
+*entirely inside* one region: a term contributes to region ``(r, c)`` only if every pixel it
+reads lies in that region. Terms straddling a region edge are dropped, so no pixel value is
+shared between regions and a bad pixel can only affect its own region.
+
+Region ``(r, c)`` covers rows ``r*H//rows <= y < (r+1)*H//rows`` and columns
+``c*W//cols <= x < (c+1)*W//cols``, so every pixel belongs to exactly one region.
+
+Terms, for a region of ``h x w`` pixels (``I`` in DN, computed in float64 or a wider integer
+type, so that uint8 never wraps):
+
+``sad``
+    ``|I(x+1, y) - I(x, y)|`` for the ``h (w - 1)`` horizontal pairs and
+    ``|I(x, y+1) - I(x, y)|`` for the ``(h - 1) w`` vertical pairs (the paper's measure).
+``sad_interlaced``
+    As ``sad`` but the vertical pairs are ``(y, y+2)`` (``(h - 2) w`` of them): only rows of
+    the same video field are compared, so motion between the two fields of an interlaced
+    frame adds no spurious sharpness.
+``tenengrad``
+    ``Gx**2 + Gy**2`` with the 3x3 Sobel kernels, for the ``(h - 2)(w - 2)`` pixels whose 3x3
+    neighbourhood lies in the region.
+``laplacian``
+    Modified Laplacian ``|2I - I(x-1) - I(x+1)| + |2I - I(y-1) - I(y+1)|`` (Nayar's sum-
+    modified-Laplacian with step 1 and no threshold), same ``(h - 2)(w - 2)`` pixels.
+``glvn``
+    Normalised grey-level variance ``var(I) / mean(I)`` over all ``h w`` pixels of the
+    region (population variance; ``nan`` where the mean is not positive).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "MEASURES",
+    "noise_floor",
+    "region_counts",
+    "region_edges",
+    "region_means",
+    "region_sharpness",
+]
+
+#: Names of the focus measures, in the order the documentation lists them.
+MEASURES: tuple[str, ...] = ("sad", "sad_interlaced", "tenengrad", "laplacian", "glvn")
+
+Array = NDArray[np.float64]
+
+
+def region_edges(size: int, parts: int) -> NDArray[np.intp]:
+    """Region boundaries ``[0, size//parts, 2*size//parts, ..., size]`` (length ``parts + 1``)."""
+    return (np.arange(parts + 1, dtype=np.intp) * size) // parts
+
+
+def _work(image: NDArray[Any]) -> NDArray[Any]:
+    """A copy of ``image`` in a type wide enough that differences cannot wrap."""
+    if image.dtype == np.uint8:
+        return image.astype(np.int16)
+    if image.dtype == np.uint16:
+        return image.astype(np.int32)
+    return image.astype(np.float64)
+
+
+def _sum_regions(
+    values: NDArray[Any], row_starts: NDArray[np.intp], col_starts: NDArray[np.intp]
+) -> Array:
+    """Sum a term array over the regions whose first row/column are the given starts."""
+    s = np.add.reduceat(values, row_starts, axis=0, dtype=np.float64)
+    return np.asarray(np.add.reduceat(s, col_starts, axis=1), dtype=np.float64)
+
+
+def _sad(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp], lag: int) -> Array:
+    # Horizontal pair (x, x+1) is stored at column x; it straddles an edge when x+1 is a start.
+    dh = np.abs(np.diff(a, axis=1))
+    dh[:, ce[1:-1] - 1] = 0
+    # Vertical pair (y, y+lag) is stored at row y; it straddles an edge when an edge lies in
+    # (y, y+lag], i.e. y in [edge-lag, edge).
+    dv = np.abs(a[lag:] - a[:-lag])
+    for e in re[1:-1]:
+        dv[e - lag : e] = 0
+    return _sum_regions(dh, re[:-1], ce[:-1]) + _sum_regions(dv, re[:-1], ce[:-1])
+
+
+def _interior(
+    term: NDArray[Any], shape: tuple[int, int], re: NDArray[np.intp], ce: NDArray[np.intp]
+) -> Array:
+    """Region sums of a 3x3-neighbourhood term given on the image interior ``[1:-1, 1:-1]``."""
+    full = np.zeros(shape, dtype=np.float64)
+    full[1:-1, 1:-1] = term
+    # Pixels on a region's first or last row/column read a neighbour in another region.
+    full[re[1:-1]] = 0
+    full[re[1:-1] - 1] = 0
+    full[:, ce[1:-1]] = 0
+    full[:, ce[1:-1] - 1] = 0
+    return _sum_regions(full, re[:-1], ce[:-1])
+
+
+def _tenengrad(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
+    f = np.asarray(a, dtype=np.float64)
+    col = f[:-2] + 2.0 * f[1:-1] + f[2:]  # vertical [1, 2, 1] smoothing, rows 1..H-2
+    gx = col[:, 2:] - col[:, :-2]
+    row = f[:, :-2] + 2.0 * f[:, 1:-1] + f[:, 2:]  # horizontal smoothing, cols 1..W-2
+    gy = row[2:] - row[:-2]
+    return _interior(gx * gx + gy * gy, f.shape, re, ce)
+
+
+def _laplacian(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
+    f = np.asarray(a, dtype=np.float64)
+    c = 2.0 * f[1:-1, 1:-1]
+    ml = np.abs(c - f[1:-1, :-2] - f[1:-1, 2:]) + np.abs(c - f[:-2, 1:-1] - f[2:, 1:-1])
+    return _interior(ml, f.shape, re, ce)
+
+
+def _glvn(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
+    f = np.asarray(a, dtype=np.float64)
+    h = np.diff(re).astype(np.float64)
+    w = np.diff(ce).astype(np.float64)
+    count = h[:, None] * w[None, :]
+    # Centre on the global mean first to keep E[I^2] - E[I]^2 well conditioned.
+    shift = float(np.mean(f)) if np.isfinite(f).all() else 0.0
+    g = f - shift
+    mean_g = _sum_regions(g, re[:-1], ce[:-1]) / count
+    var = _sum_regions(g * g, re[:-1], ce[:-1]) / count - mean_g * mean_g
+    mean = mean_g + shift
+    var = np.maximum(var, 0.0)
+    out = np.full_like(mean, np.nan)
+    ok = mean > 0
+    out[ok] = var[ok] / mean[ok]
+    return out
+
+
+_IMPL: dict[str, Callable[[NDArray[Any], NDArray[np.intp], NDArray[np.intp]], Array]] = {
+    "sad": lambda a, re, ce: _sad(a, re, ce, 1),
+    "sad_interlaced": lambda a, re, ce: _sad(a, re, ce, 2),
+    "tenengrad": _tenengrad,
+    "laplacian": _laplacian,
+    "glvn": _glvn,
+}
+
+
+def region_sharpness(
+    image: NDArray[Any],
+    measure: str,
+    row_edges: NDArray[np.intp],
+    col_edges: NDArray[np.intp],
+) -> Array:
+    """Sharpness of every region of one image.
+
+    Parameters
+    ----------
+    image : (H, W) ndarray
+        uint8, uint16 or float (DN). Not modified.
+    measure : str
+        One of :data:`MEASURES`.
+    row_edges, col_edges : (rows + 1,), (cols + 1,) ndarray of int
+        Region boundaries from :func:`region_edges`; every region at least 3 x 3 pixels.
+
+    Returns
+    -------
+    sharpness : (rows, cols) ndarray of float64
+        Measure units: DN for ``sad``/``sad_interlaced``/``laplacian``, DN**2 for
+        ``tenengrad``, DN for ``glvn``. ``nan`` where the region holds non-finite pixels.
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        return _IMPL[measure](_work(image), row_edges, col_edges)
+
+
+def noise_floor(
+    measure: str,
+    sigma: NDArray[np.float64],
+    row_edges: NDArray[np.intp],
+    col_edges: NDArray[np.intp],
+    region_mean: NDArray[np.float64] | None = None,
+) -> Array:
+    """Expected sharpness of a region holding only i.i.d. Gaussian noise.
+
+    Parameters
+    ----------
+    measure : str
+        One of :data:`MEASURES`.
+    sigma : (n,) ndarray, DN
+        Noise standard deviation of each camera (after any normalisation).
+    row_edges, col_edges : ndarray of int
+        Region boundaries.
+    region_mean : (n, rows, cols) ndarray, DN, optional
+        Region means; needed by ``glvn`` only.
+
+    Returns
+    -------
+    floor : (n, rows, cols) ndarray of float64
+        ``E|N(0, 2 s^2)| = 2 s / sqrt(pi)`` per ``sad`` pair; ``24 s^2`` per ``tenengrad``
+        pixel (each Sobel kernel has squared weights summing to 12); ``2 sqrt(12 / pi) s``
+        per ``laplacian`` pixel (each second difference has variance ``6 s^2``); and
+        ``s^2 / mean`` for ``glvn``.
+    """
+    h = np.diff(row_edges).astype(np.float64)[:, None]
+    w = np.diff(col_edges).astype(np.float64)[None, :]
+    s = np.asarray(sigma, dtype=np.float64)[:, None, None]
+    if measure in ("sad", "sad_interlaced"):
+        lag = 1 if measure == "sad" else 2
+        pairs = h * (w - 1) + (h - lag) * w
+        return pairs * (2.0 / math.sqrt(math.pi)) * s
+    if measure == "tenengrad":
+        return (h - 2) * (w - 2) * 24.0 * s * s
+    if measure == "laplacian":
+        return (h - 2) * (w - 2) * 2.0 * math.sqrt(12.0 / math.pi) * s
+    if region_mean is None:  # pragma: no cover - internal contract
+        raise TypeError("noise_floor: glvn needs region_mean")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.asarray(s * s / region_mean, dtype=np.float64)
+
+
+def region_means(
+    image: NDArray[Any], row_edges: NDArray[np.intp], col_edges: NDArray[np.intp]
+) -> Array:
+    """Mean of each region (rows, cols), DN; ``nan`` where the region holds non-finite pixels."""
+    h = np.diff(row_edges).astype(np.float64)[:, None]
+    w = np.diff(col_edges).astype(np.float64)[None, :]
+    with np.errstate(invalid="ignore", over="ignore"):
+        return _sum_regions(image, row_edges[:-1], col_edges[:-1]) / (h * w)
+
+
+def region_counts(
+    mask: NDArray[np.bool_], row_edges: NDArray[np.intp], col_edges: NDArray[np.intp]
+) -> Array:
+    """Number of ``True`` pixels of ``mask`` in each region (rows, cols)."""
+    return _sum_regions(mask.view(np.uint8), row_edges[:-1], col_edges[:-1])
