@@ -1,0 +1,313 @@
+"""Running a sweep on Dask distributed, writing each episode as soon as it finishes.
+
+The client submits one task per episode not yet in the store, iterates
+``distributed.as_completed`` over the futures and writes each record in the client
+process the moment it arrives (see :mod:`focusnav.sweep._store`), so an interrupted
+sweep loses only the episodes still running. Episodes run inside :func:`execute_episode`,
+which turns any exception of the episode function into an ``"error"`` record with its
+traceback; a worker that dies (segfault, out of memory) is recorded the same way.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import logging
+import os
+import socket
+import sys
+import time
+import traceback as tb
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import CancelledError
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from focusnav._util import ConfigError, FocusnavError
+from focusnav.sweep._spec import Episode, SweepSpec
+from focusnav.sweep._store import ResultStore, record_for, require
+
+__all__ = ["EpisodeFn", "SweepSummary", "execute_episode", "resolve_episode_fn", "run_sweep"]
+
+#: An episode function: ``episode_fn(episode) -> metrics dict``.
+EpisodeFn = Callable[[Episode], Mapping[str, Any]]
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """What a call to :func:`run_sweep` did.
+
+    Attributes
+    ----------
+    total : int
+        Episodes in the sweep.
+    skipped : int
+        Episodes already in the store (not run again).
+    ran : int
+        Episodes run by this call (``ok + failed``).
+    ok, failed : int
+        Of those run, how many succeeded / failed.
+    wall_time_s : float, s
+        Wall time of this call, cluster start-up included.
+    out : Path
+        The sweep's output directory.
+    """
+
+    total: int
+    skipped: int
+    ran: int
+    ok: int
+    failed: int
+    wall_time_s: float
+    out: Path
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "total": self.total,
+            "skipped": self.skipped,
+            "ran": self.ran,
+            "ok": self.ok,
+            "failed": self.failed,
+            "wall_time_s": self.wall_time_s,
+            "out": str(self.out),
+        }
+
+
+def resolve_episode_fn(name: str) -> EpisodeFn:
+    """Import ``module:function`` and return the function.
+
+    Raises
+    ------
+    ConfigError
+        Malformed name, missing module or missing function.
+    """
+    mod_name, sep, fn_name = name.partition(":")
+    if not sep or not mod_name or not fn_name:
+        raise ConfigError(f"episode function: expected 'module:function', got {name!r}")
+    try:
+        mod = importlib.import_module(mod_name)
+    except ImportError as exc:
+        raise ConfigError(
+            f"episode function {name!r}: cannot import {mod_name!r} ({exc})"
+        ) from None
+    fn = getattr(mod, fn_name, None)
+    if not callable(fn):
+        raise ConfigError(f"episode function {name!r}: {mod_name!r} has no function {fn_name!r}")
+    return fn
+
+
+def execute_episode(episode: Episode, label: str = "") -> dict[str, Any]:
+    """Run one episode and return its record; never raises for the episode's own errors.
+
+    This is the task each Dask worker runs. The episode function is looked up by name in
+    the worker (``episode.fn``), so only the small :class:`Episode` travels.
+    """
+    t0 = time.perf_counter()
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    try:
+        fn = resolve_episode_fn(episode.fn)
+        metrics = fn(episode)
+        if not isinstance(metrics, Mapping):
+            raise TypeError(
+                f"episode function {episode.fn!r} returned {type(metrics).__name__}, "
+                f"expected a dict of metrics"
+            )
+        status, error, trace = "ok", "", ""
+    except Exception as exc:
+        metrics = {}
+        status = "error"
+        error = f"{type(exc).__name__}: {exc}"
+        trace = tb.format_exc()
+    return record_for(
+        episode,
+        label=label,
+        status=status,
+        metrics=metrics,
+        error=error,
+        traceback=trace,
+        wall_time_s=time.perf_counter() - t0,
+        worker=worker,
+        finished_at=datetime.now(UTC).isoformat(timespec="seconds"),
+    )
+
+
+@contextlib.contextmanager
+def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
+    distributed = require("distributed")
+    if scheduler is not None:
+        if not scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://", "ws://")):
+            raise ConfigError(
+                f"--scheduler: expected an address like tcp://HOST:8786, got {scheduler!r}"
+            )
+        try:
+            client = distributed.Client(scheduler, timeout="20s")
+        except OSError as exc:
+            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        with client:
+            yield client
+        return
+    dask = require("dask")
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    # Saturation 1.0: a worker holds exactly the task it runs, none queued behind it, so
+    # a worker that dies takes only its own episode down (and an interrupted sweep has
+    # no half-assigned backlog).
+    with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+        cluster = distributed.LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+            memory_limit=0,  # episodes are CPU-bound; no spilling or memory-based pausing
+        )
+    with cluster, distributed.Client(cluster) as client:
+        yield client
+
+
+def _check_workers(workers: int | None) -> None:
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise ConfigError(f"--workers: expected an integer >= 1, got {workers!r}")
+
+
+def run_sweep(
+    specs: SweepSpec | Sequence[SweepSpec],
+    *,
+    out: str | Path,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    serial: bool = False,
+    retry_failed: bool = False,
+    progress: bool = True,
+    on_record: Callable[[Mapping[str, Any]], None] | None = None,
+) -> SweepSummary:
+    """Run the episodes of one or more sweeps that are not yet in ``out``'s store.
+
+    Parameters
+    ----------
+    specs : SweepSpec or sequence of SweepSpec
+        The sweep(s); their episodes run on one cluster under one progress bar.
+    out : str or Path
+        Output directory; results go to ``out/results.parquet/``.
+    workers : int, optional
+        Worker processes of the ``LocalCluster`` (1 thread each); default: one per core.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``tcp://HOST:PORT``) to use instead of a
+        ``LocalCluster``; its workers need focusnav installed.
+    serial : bool
+        Run in this process without Dask (debugging; results are identical).
+    retry_failed : bool
+        Run episodes stored as ``"error"`` again (by default every stored episode counts
+        as done).
+    progress : bool
+        Show a tqdm progress bar on stderr (episodes done, failures, ETA).
+    on_record : callable, optional
+        Called in the client with each record after it is written.
+
+    Returns
+    -------
+    SweepSummary
+
+    Raises
+    ------
+    ConfigError
+        Bad ``workers``/``scheduler``, both given, or an episode function that cannot be
+        imported (checked once here, before any episode runs).
+    """
+    t0 = time.perf_counter()
+    _check_workers(workers)
+    if scheduler is not None and workers is not None:
+        raise ConfigError("give either --workers (a LocalCluster) or --scheduler, not both")
+    spec_list = [specs] if isinstance(specs, SweepSpec) else list(specs)
+    store = ResultStore(out)
+    todo: list[tuple[Episode, str]] = []
+    seen: set[str] = set()
+    for spec in spec_list:
+        resolve_episode_fn(spec.fn)
+        for ep in spec.episodes():
+            if ep.key not in seen:  # two specs may share episodes
+                seen.add(ep.key)
+                todo.append((ep, spec.label))
+    total = len(todo)
+    if retry_failed:
+        done = {k for k, s in store.statuses().items() if s == "ok"}
+    else:
+        done = store.keys()
+    todo = [(ep, label) for ep, label in todo if ep.key not in done]
+    skipped = total - len(todo)
+
+    from tqdm.auto import tqdm
+
+    counts = {"ok": 0, "failed": 0}
+    bar = tqdm(
+        total=len(todo),
+        desc="episodes",
+        unit="ep",
+        disable=not progress or not todo,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+
+    def _handle(record: Mapping[str, Any]) -> None:
+        store.write(record)
+        counts["ok" if record["status"] == "ok" else "failed"] += 1
+        bar.set_postfix(failed=counts["failed"], refresh=False)
+        bar.update(1)
+        if on_record is not None:
+            on_record(record)
+
+    try:
+        if not todo:
+            pass
+        elif serial:
+            for ep, label in todo:
+                _handle(execute_episode(ep, label))
+        else:
+            distributed = require("distributed")
+            with _client(workers, scheduler) as client:
+                by_key = {}
+                futures = []
+                for ep, label in todo:
+                    fut = client.submit(
+                        execute_episode, ep, label, key=f"episode-{ep.key}", pure=False
+                    )
+                    by_key[fut.key] = (ep, label)
+                    futures.append(fut)
+                for fut in distributed.as_completed(futures):
+                    ep, label = by_key[fut.key]
+                    try:
+                        # Blocks if the result was lost with a dead worker after the
+                        # task finished: the scheduler recomputes it.
+                        record = fut.result()
+                    except CancelledError:
+                        raise FocusnavError(
+                            "sweep: lost the Dask cluster; finished episodes are saved, "
+                            "run the same sweep again to resume"
+                        ) from None
+                    except Exception as exc:  # the worker died running it: record, go on
+                        record = record_for(
+                            ep,
+                            label=label,
+                            status="error",
+                            metrics=None,
+                            error=f"{type(exc).__name__}: {exc}",
+                            traceback="".join(tb.format_exception(exc)),
+                            worker="",
+                            finished_at=datetime.now(UTC).isoformat(timespec="seconds"),
+                        )
+                    fut.release()
+                    _handle(record)
+    finally:
+        bar.close()
+    return SweepSummary(
+        total=total,
+        skipped=skipped,
+        ran=counts["ok"] + counts["failed"],
+        ok=counts["ok"],
+        failed=counts["failed"],
+        wall_time_s=time.perf_counter() - t0,
+        out=Path(out),
+    )

@@ -1,0 +1,92 @@
+"""The result store: one atomic Parquet part per episode."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pyarrow.dataset as ds
+import pyarrow.parquet as pq
+import pytest
+
+from focusnav._util import InputError
+from focusnav.sweep import Episode, ResultStore, execute_episode, load_results
+
+SYNTH = "focusnav.sweep.episodes:synthetic_episode"
+
+
+def _ep(seed: int, **params: object) -> Episode:
+    return Episode("doorway", seed, 60.0, tuple(sorted(params.items())), fn=SYNTH)  # type: ignore[arg-type]
+
+
+def test_record_roundtrip(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    ep = _ep(3, **{"rig.height_m": 0.7, "rig.focus_m": (0.4, 1.0, 2.0)})
+    rec = execute_episode(ep, "exp")
+    path = store.write(rec)
+    assert path == tmp_path / "results.parquet" / f"part-{ep.key}.parquet"
+    assert store.keys() == {ep.key}
+    t = pq.read_table(path)
+    assert t.num_rows == 1
+    row = t.to_pylist()[0]
+    assert row["key"] == ep.key and row["label"] == "exp" and row["status"] == "ok"
+    assert row["scenario"] == "doorway" and row["seed"] == 3 and row["duration_s"] == 60.0
+    assert row["param.rig.height_m"] == 0.7
+    assert json.loads(row["param.rig.focus_m"]) == [0.4, 1.0, 2.0]
+    assert json.loads(row["params_json"]) == {"rig.height_m": 0.7, "rig.focus_m": [0.4, 1.0, 2.0]}
+    metrics = json.loads(row["metrics_json"])
+    assert row["mean_speed_m_s"] == metrics["mean_speed_m_s"]
+    assert isinstance(metrics["events"], list)  # non-scalars live in metrics_json only
+    assert "events" not in row
+    assert row["error"] == "" and row["traceback"] == ""
+
+
+def test_error_record_and_mixed_load(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    for seed in range(4):
+        store.write(execute_episode(_ep(seed, **{"synthetic.fail_seed": 2})))
+    df = load_results(tmp_path)
+    assert list(df["seed"]) == [0, 1, 2, 3]
+    bad = df[df["status"] == "error"]
+    assert list(bad["seed"]) == [2]
+    assert "RuntimeError: synthetic failure at seed 2" in bad["error"].iloc[0]
+    assert "Traceback" in bad["traceback"].iloc[0]
+    assert math.isnan(bad["mean_speed_m_s"].iloc[0])
+    assert df[df["status"] == "ok"]["mean_speed_m_s"].notna().all()
+    assert store.statuses()[bad["key"].iloc[0]] == "error"
+    # a plain Parquet reader sees the same dataset
+    assert ds.dataset(tmp_path / "results.parquet", format="parquet").count_rows() == 4
+
+
+def test_rewrite_replaces_not_duplicates(tmp_path: Path) -> None:
+    store = ResultStore(tmp_path)
+    ep = _ep(1)
+    store.write(execute_episode(ep, "first"))
+    store.write(execute_episode(ep, "second"))
+    df = load_results(tmp_path)
+    assert len(df) == 1 and df["label"].iloc[0] == "second"
+
+
+def test_partial_writes_are_invisible(tmp_path: Path) -> None:
+    """A writer killed mid-file leaves only a hidden temp file, which nothing reads."""
+    store = ResultStore(tmp_path)
+    store.write(execute_episode(_ep(0)))
+    (store.path / ".tmp-0123456789abcdef-999.parquet").write_bytes(b"PAR1\x00truncated")
+    (store.path / "notes.txt").write_text("not a part")
+    assert len(store.keys()) == 1
+    assert len(load_results(tmp_path)) == 1
+    assert len(load_results(store.path)) == 1  # also accepts the dataset dir itself
+
+
+def test_store_errors(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="no result store"):
+        load_results(tmp_path / "nothing")
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "results.parquet").write_text("old single file")
+    with pytest.raises(InputError, match="not a dataset directory"):
+        ResultStore(tmp_path / "x")
+    store = ResultStore(tmp_path / "y")
+    with pytest.raises(InputError, match="bad episode key"):
+        store.write({"key": "../../etc", "status": "ok"})
+    assert len(load_results(tmp_path / "y")) == 0
