@@ -15,6 +15,7 @@ from focusnav.perception import (
     depth_map,
 )
 from focusnav.rig import Rig, blur_diameter_m
+from focusnav.safety import SafetyConfig, SafetyMonitor
 
 __version__ = "0.1.0"
 
@@ -30,6 +31,8 @@ __all__ = [
     "InputError",
     "PaperController",
     "Rig",
+    "SafetyConfig",
+    "SafetyMonitor",
     "__version__",
     "blur_diameter_m",
     "depth_map",

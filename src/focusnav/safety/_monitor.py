@@ -1,0 +1,697 @@
+"""The safety monitor: watchdogs, camera health, floor self-test, stop logic, final clamp.
+
+The monitor sits between the controller and the actuator and knows nothing about vision:
+it judges the raw stacks (shape, dtype, stamps, exposure, repeats), the depth map's labels
+and per-camera sharpness, exceptions reported to it, and the controller's command. One
+control cycle is::
+
+    stack = monitor.check_frames(t, images, stamps)   # None: nothing usable this cycle
+    if stack is not None:
+        depth = depth_map(stack, ...)                  # exceptions -> monitor.report_error
+        monitor.check_depth(t, depth)
+        raw = controller.step(depth.labels)
+    decision = monitor.command(t, raw)                 # the only command to actuate
+
+:class:`focusnav.runtime.Pipeline` runs exactly this and is what sim, replay and live use.
+
+Semantics (DESIGN §8): STOP = zero command from the next cycle on; LATCH = stays stopped until
+:meth:`SafetyMonitor.reset`; AUTO-RESUME = releases after ``resume_cycles`` clean cycles.
+Obstacle stops (UNKNOWN or INVALID cells in the forward corridor) auto-resume; fault stops
+latch.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from focusnav._util import ConfigError
+from focusnav.control._command import Command
+from focusnav.safety._config import SafetyConfig
+from focusnav.safety._floor import expected_floor_labels
+from focusnav.safety._frames import StackProblem, as_stack, exposure, full_scale_of
+
+if TYPE_CHECKING:
+    from focusnav.rig import Rig
+
+__all__ = ["FAULT_KINDS", "Decision", "SafetyEvent", "SafetyMonitor", "State", "clamp_command"]
+
+State = Literal["ok", "obstacle_stop", "fault"]
+
+#: Every kind of latching fault the monitor raises, with what it means.
+FAULT_KINDS: dict[str, str] = {
+    "frame_timeout": "no stack arrived within frame_timeout_s",
+    "stale": "stacks arrive but a camera's stamps stopped advancing for frame_timeout_s",
+    "frozen": "a camera delivered bit-identical repeats of its frame",
+    "desync": "the per-camera stamps of a stack spread more than sync_slop_s",
+    "latency": "frame age at the decision exceeded latency_budget_s",
+    "dark": "a camera's frame is (nearly) black",
+    "saturated": "a camera's frame is (nearly) saturated",
+    "nonfinite": "NaN or Inf pixels",
+    "bad_input": "wrong type, ndim, camera count, empty or too small frames",
+    "dtype": "unsupported or mixed dtypes",
+    "shape_mismatch": "cameras of different sizes in one stack",
+    "shape_change": "frame size changed during the run",
+    "dtype_change": "frame dtype changed during the run",
+    "brightness_mismatch": "one camera's mean brightness departs from the others' (obstruction)",
+    "sharpness_collapse": "one camera's sharpness collapsed in most cells (obstruction)",
+    "floor_self_test": "the floor did not read the expected pattern at start",
+    "floor_anomaly": "the floor rows read farther than expected for floor_anomaly_s",
+    "perception_error": "an exception inside perception",
+    "controller_error": "an exception inside the controller",
+    "monitor_error": "an exception inside the safety layer itself",
+    "bad_depth": "a depth map of the wrong shape or type",
+    "nonfinite_command": "the controller returned a NaN or Inf command",
+    "clock": "non-finite or backwards time",
+}
+
+
+@dataclass(frozen=True)
+class SafetyEvent:
+    """One fault or stop the monitor raised.
+
+    ``kind`` is a key of :data:`FAULT_KINDS` (latching) or ``"obstacle_stop"``.
+    """
+
+    t: float
+    kind: str
+    message: str
+    camera: int | None = None
+
+    @property
+    def latching(self) -> bool:
+        return self.kind in FAULT_KINDS
+
+    def __str__(self) -> str:
+        return f"{self.kind}: {self.message}"
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The monitor's verdict for one cycle: the command to actuate, the state, new events."""
+
+    command: Command
+    state: State
+    events: tuple[str, ...]
+
+
+def clamp_command(
+    v: Any, omega: Any, *, v_min: float, v_max: float, omega_max: float, reason: str
+) -> tuple[Command, bool]:
+    """``(Command within limits, finite)``; a non-finite or non-numeric input gives a stop.
+
+    The returned command always satisfies ``v_min <= v <= v_max`` and
+    ``|omega| <= omega_max``. ``finite`` is False when either input was not a finite number,
+    in which case the command is ``(0, 0)``.
+    """
+    try:
+        fv, fo = float(v), float(omega)
+    except (TypeError, ValueError):
+        return Command(0.0, 0.0, "nonfinite_command"), False
+    if not (math.isfinite(fv) and math.isfinite(fo)):
+        return Command(0.0, 0.0, "nonfinite_command"), False
+    fv = min(max(fv, v_min), v_max)
+    fo = min(max(fo, -omega_max), omega_max)
+    return Command(fv, fo, reason or "clamped"), True
+
+
+class SafetyMonitor:
+    """Judge each cycle's inputs and the controller's command; output the safe command.
+
+    Parameters
+    ----------
+    config : SafetyConfig, optional
+        Thresholds; default ``SafetyConfig()``. The stopping-distance check runs here against
+        the rig's close band and raises :class:`~focusnav.ConfigError` when it fails.
+    rig : Rig, optional
+        Gives the camera count, the grid, the close band and the floor's expected labels.
+        Without a rig, ``n_cameras``, ``grid`` and (for the floor test) ``expected_floor``
+        (or ``config.expected_floor``) must be given.
+    n_cameras : int, optional
+    grid : (rows, cols), optional
+        Override the rig's grid (must match what perception produces).
+    expected_floor : sequence of int, optional
+        Expected label per row, top to bottom (e.g. from a calibration); overrides the rig's
+        prediction and ``config.expected_floor``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from focusnav import Rig, SafetyConfig, SafetyMonitor
+    >>> m = SafetyMonitor(SafetyConfig(floor_self_test=False), rig=Rig())
+    >>> m.check_frames(0.0, None)  # no frame yet
+    >>> m.command(0.0, None).command
+    Command(v=0.0, omega=0.0, reason='no_frame')
+    """
+
+    def __init__(
+        self,
+        config: SafetyConfig | None = None,
+        *,
+        rig: Rig | None = None,
+        n_cameras: int | None = None,
+        grid: tuple[int, int] | None = None,
+        expected_floor: Sequence[int] | None = None,
+    ) -> None:
+        cfg = SafetyConfig() if config is None else config
+        if not isinstance(cfg, SafetyConfig):
+            raise ConfigError(f"config: expected a SafetyConfig, got {type(cfg).__name__}")
+        self.config = cfg
+        self.rig = rig
+        self.budget = cfg.check_stopping(rig)
+        if n_cameras is None:
+            if rig is None:
+                raise ConfigError("SafetyMonitor: give rig= or n_cameras=")
+            n_cameras = rig.n_cameras
+        if grid is None:
+            if rig is None:
+                raise ConfigError("SafetyMonitor: give rig= or grid=")
+            grid = rig.grid
+        if (
+            isinstance(n_cameras, bool)
+            or not isinstance(n_cameras, int | np.integer)
+            or n_cameras < 2
+        ):
+            raise ConfigError(
+                f"SafetyMonitor: n_cameras must be an integer >= 2, got {n_cameras!r}"
+            )
+        self.n_cameras = int(n_cameras)
+        g = tuple(grid)
+        if len(g) != 2 or not all(isinstance(x, int | np.integer) and x >= 1 for x in g):
+            raise ConfigError(f"SafetyMonitor: grid must be (rows, cols) >= 1, got {grid!r}")
+        self.grid: tuple[int, int] = (int(g[0]), int(g[1]))
+        rows, cols = self.grid
+        if cfg.corridor_rows > rows or cfg.floor_rows > rows:
+            raise ConfigError(
+                f"safety: corridor_rows ({cfg.corridor_rows}) and floor_rows ({cfg.floor_rows}) "
+                f"must not exceed the grid's {rows} rows"
+            )
+        if cfg.corridor_cols is not None and cfg.corridor_cols[1] > cols:
+            raise ConfigError(
+                f"safety.corridor_cols: {cfg.corridor_cols} exceeds the grid's {cols} columns"
+            )
+        floor: tuple[int, ...] | None
+        if expected_floor is not None:
+            floor = tuple(int(x) for x in expected_floor)
+        elif cfg.expected_floor is not None:
+            floor = cfg.expected_floor
+        elif rig is not None:
+            floor = expected_floor_labels(rig) if tuple(rig.grid) == self.grid else None
+        else:
+            floor = None
+        if floor is None and cfg.floor_self_test:
+            raise ConfigError(
+                "SafetyMonitor: the floor self-test needs the expected floor labels: give a rig "
+                "whose grid matches, expected_floor=, or set floor_self_test = false knowingly"
+            )
+        if floor is not None:
+            if len(floor) != rows or any(x < 0 or x >= self.n_cameras for x in floor):
+                raise ConfigError(
+                    f"safety.expected_floor: expected {rows} labels in 0..{self.n_cameras - 1} "
+                    f"(top to bottom), got {floor!r}"
+                )
+        self.expected_floor = floor
+        self._log: list[SafetyEvent] = []
+        self._full_reset()
+
+    # ------------------------------------------------------------------ state
+    def _full_reset(self) -> None:
+        n = self.n_cameras
+        self._faults: list[SafetyEvent] = []
+        self._cycle_events: list[SafetyEvent] = []
+        self._last_t: float | None = None
+        self._last_fresh_t: float | None = None
+        self._last_stamps: NDArray[np.float64] | None = None
+        self._prev_frames: list[NDArray[Any] | None] = [None] * n
+        self._repeats = [0] * n
+        self._bright_suspect = [0] * n
+        self._sharp_suspect = [0] * n
+        self._ref_shape: tuple[int, ...] | None = None
+        self._ref_dtype: np.dtype[Any] | None = None
+        self._fresh = False
+        self._frame_age = 0.0
+        self._judged = False
+        self._obstacle_why: str | None = None
+        self._stop_active = False
+        self._clean = 0
+        self._last_cmd: Command | None = None
+        self._last_state: State = "ok"
+        self._speed_window: deque[float] = deque(maxlen=self.config.resume_cycles)
+        self._self_test_done = not self.config.floor_self_test
+        self._self_test_frames = 0
+        self._self_test_hits = 0
+        self._self_test_cells = 0
+        self._anomaly_since: float | None = None
+
+    def reset(self) -> None:
+        """Explicitly clear latched faults and re-arm every check (and the floor self-test).
+
+        The watchdog restarts from the next cycle's time; the event log is kept.
+        """
+        self._full_reset()
+
+    @property
+    def state(self) -> State:
+        """The state of the last decided cycle."""
+        return self._last_state
+
+    @property
+    def faults(self) -> tuple[SafetyEvent, ...]:
+        """The latched faults (first occurrence of each kind/camera), oldest first."""
+        return tuple(self._faults)
+
+    @property
+    def log(self) -> tuple[SafetyEvent, ...]:
+        """Every fault and stop event since construction (kept across resets)."""
+        return tuple(self._log)
+
+    @property
+    def self_test_passed(self) -> bool:
+        return self._self_test_done and not any(f.kind == "floor_self_test" for f in self._faults)
+
+    def _latch(self, t: float, kind: str, message: str, camera: int | None = None) -> None:
+        for f in self._faults:
+            if f.kind == kind and f.camera == camera:
+                return
+        ev = SafetyEvent(t, kind, message, camera)
+        self._faults.append(ev)
+        self._cycle_events.append(ev)
+        self._log.append(ev)
+
+    def _clock(self, t: float) -> bool:
+        try:
+            tf = float(t)
+        except (TypeError, ValueError):
+            tf = math.nan
+        if not math.isfinite(tf) or (self._last_t is not None and tf < self._last_t):
+            self._latch(
+                self._last_t or 0.0,
+                "clock",
+                f"time {t!r} is non-finite or went backwards (last {self._last_t})",
+            )
+            return False
+        self._last_t = tf
+        if self._last_fresh_t is None:
+            self._last_fresh_t = tf
+        return True
+
+    # ------------------------------------------------------------- frames
+    def check_frames(
+        self,
+        t: float,
+        images: NDArray[Any] | Sequence[NDArray[Any]] | None,
+        stamps: Sequence[float] | NDArray[Any] | None = None,
+    ) -> NDArray[Any] | None:
+        """Judge this cycle's stack; return it as an (n, H, W) array when usable, else None.
+
+        Parameters
+        ----------
+        t : float, s
+            Now, on the same clock as ``stamps``.
+        images : (n, H, W) ndarray, sequence of n (H, W) ndarrays, or None
+            The stack, nearest focus first; ``None`` when no stack arrived this cycle.
+        stamps : sequence of n float, s, optional
+            Capture time of each camera's frame; ``None`` means "captured at ``t``" (stale
+            and desync checks then cannot see anything).
+
+        Returns
+        -------
+        stack : (n, H, W) ndarray or None
+            The input (not copied, never written) when it is fresh and passed every check.
+        """
+        self._fresh = False
+        self._judged = False
+        self._obstacle_why = None
+        if not self._clock(t):
+            return None
+        t = float(t)
+        cfg = self.config
+        assert self._last_fresh_t is not None  # set by _clock
+        if images is None:
+            gap = t - self._last_fresh_t
+            if gap > cfg.frame_timeout_s:
+                self._latch(
+                    t,
+                    "frame_timeout",
+                    f"no stack for {gap:.3f} s (timeout {cfg.frame_timeout_s} s)",
+                )
+            return None
+        try:
+            stack = as_stack(images, n_cameras=self.n_cameras, grid=self.grid)
+        except StackProblem as p:
+            self._latch(t, p.kind, str(p), p.camera)
+            return None
+        n = self.n_cameras
+        # --- stamps: stale (not advancing), desync (spread), age
+        if stamps is None:
+            st = np.full(n, t, dtype=np.float64)
+        else:
+            try:
+                st = np.asarray(stamps, dtype=np.float64).reshape(-1)
+            except (TypeError, ValueError):
+                self._latch(t, "bad_input", f"stamps: expected {n} numbers, got {stamps!r}")
+                return None
+            if st.shape != (n,) or not np.isfinite(st).all():
+                self._latch(
+                    t, "bad_input", f"stamps: expected {n} finite numbers, got {st.tolist()}"
+                )
+                return None
+        fresh = np.ones(n, dtype=bool) if self._last_stamps is None else st > self._last_stamps
+        if not fresh.all():
+            gap = t - self._last_fresh_t
+            stale = [int(i) for i in np.flatnonzero(~fresh)]
+            if gap > cfg.frame_timeout_s:
+                for i in stale:
+                    self._latch(
+                        t,
+                        "stale",
+                        f"camera {i}'s stamps stopped advancing "
+                        f"({gap:.3f} s without a fresh stack)",
+                        i,
+                    )
+            return None
+        spread = float(st.max() - st.min())
+        if spread > cfg.sync_slop_s:
+            self._latch(
+                t,
+                "desync",
+                f"stamps spread {spread * 1e3:.1f} ms > slop "
+                f"{cfg.sync_slop_s * 1e3:.1f} ms: {st.tolist()}",
+            )
+        self._last_stamps = st
+        self._frame_age = float(t - st.min())
+        # --- shape / dtype against the first accepted stack
+        if self._ref_shape is None:
+            self._ref_shape, self._ref_dtype = stack.shape, stack.dtype
+        elif stack.shape != self._ref_shape:
+            self._latch(
+                t, "shape_change", f"frames changed from {self._ref_shape[1:]} to {stack.shape[1:]}"
+            )
+        elif stack.dtype != self._ref_dtype:
+            assert self._ref_dtype is not None
+            self._latch(
+                t,
+                "dtype_change",
+                f"frames changed dtype from {self._ref_dtype.name} to {stack.dtype.name}",
+            )
+        # --- exposure, finiteness, repeats, brightness balance
+        fs = full_scale_of(stack.dtype, cfg.full_scale)
+        dark_v, bright_v = cfg.dark_level * fs, cfg.saturated_level * fs
+        means = np.empty(n)
+        bad_camera = np.zeros(n, dtype=bool)
+        for i in range(n):
+            frame = stack[i]
+            mean, dark_frac, sat_frac, finite = exposure(frame, dark=dark_v, bright=bright_v)
+            means[i] = mean
+            if not finite:
+                bad = int(np.count_nonzero(~np.isfinite(frame)))
+                self._latch(t, "nonfinite", f"camera {i}: {bad} NaN/Inf pixels", i)
+                bad_camera[i] = True
+            if dark_frac >= cfg.dark_fraction:
+                self._latch(
+                    t,
+                    "dark",
+                    f"camera {i}: {dark_frac:.0%} of pixels at or below "
+                    f"{dark_v:g} (full scale {fs:g})",
+                    i,
+                )
+                bad_camera[i] = True
+            if sat_frac >= cfg.saturated_fraction:
+                self._latch(
+                    t,
+                    "saturated",
+                    f"camera {i}: {sat_frac:.0%} of pixels at or "
+                    f"above {bright_v:g} (full scale {fs:g})",
+                    i,
+                )
+                bad_camera[i] = True
+            prev = self._prev_frames[i]
+            if not bad_camera[i]:
+                if (
+                    prev is not None
+                    and prev.shape == frame.shape
+                    and prev.dtype == frame.dtype
+                    and np.array_equal(prev, frame)
+                ):
+                    self._repeats[i] += 1
+                else:
+                    self._repeats[i] = 0
+                if self._repeats[i] >= cfg.freeze_repeats:
+                    self._latch(
+                        t,
+                        "frozen",
+                        f"camera {i} repeated a bit-identical frame {self._repeats[i]} times",
+                        i,
+                    )
+                    bad_camera[i] = True
+            self._prev_frames[i] = np.array(frame, copy=True)
+        ok_means = means[~bad_camera & np.isfinite(means)]
+        if ok_means.size >= 2:
+            med = float(np.median(means))
+            if med > dark_v:
+                for i in range(n):
+                    ratio = means[i] / med
+                    if not bad_camera[i] and not (
+                        cfg.brightness_ratio <= ratio <= 1.0 / cfg.brightness_ratio
+                    ):
+                        self._bright_suspect[i] += 1
+                        if self._bright_suspect[i] >= cfg.suspect_cycles:
+                            self._latch(
+                                t,
+                                "brightness_mismatch",
+                                f"camera {i}'s mean brightness is {ratio:.2f}x the cameras' median",
+                                i,
+                            )
+                    else:
+                        self._bright_suspect[i] = 0
+        if bad_camera.any() or any(
+            ev.kind in ("shape_change", "dtype_change", "desync") for ev in self._cycle_events
+        ):
+            return None
+        self._fresh = True
+        self._last_fresh_t = t
+        return stack
+
+    # -------------------------------------------------------------- depth
+    def check_depth(self, t: float, depth: Any) -> None:
+        """Judge a depth map: floor self-test, run-time floor check, lens obstruction, and the
+        forward corridor (UNKNOWN/INVALID cells -> obstacle stop).
+
+        Parameters
+        ----------
+        t : float, s
+        depth : DepthMap or (rows, cols) int array
+            Anything with ``.labels`` (int, -1 UNKNOWN, -2 INVALID) and optionally
+            ``.sharpness`` (n, rows, cols), or the labels array itself.
+        """
+        t = float(t)
+        cfg = self.config
+        labels_raw = getattr(depth, "labels", depth)
+        try:
+            labels = np.asarray(labels_raw)
+        except Exception:
+            labels = np.zeros(0)
+        if labels.shape != self.grid or labels.dtype.kind not in "iu":
+            self._latch(
+                t,
+                "bad_depth",
+                f"labels: expected an integer {self.grid} array, got "
+                f"{getattr(labels, 'dtype', '?')} {getattr(labels, 'shape', '?')}",
+            )
+            return
+        labels = labels.astype(np.int64)
+        if labels.max() >= self.n_cameras or labels.min() < -2:
+            self._latch(
+                t,
+                "bad_depth",
+                f"labels outside -2..{self.n_cameras - 1}: {np.unique(labels).tolist()}",
+            )
+            return
+        self._judged = True
+        rows, cols = self.grid
+        # --- forward corridor
+        c0, c1 = cfg.corridor_cols if cfg.corridor_cols is not None else (0, cols)
+        corridor = labels[rows - cfg.corridor_rows :, c0:c1]
+        n_unknown = int(np.count_nonzero(corridor == -1))
+        n_invalid = int(np.count_nonzero(corridor == -2))
+        if n_unknown + n_invalid >= cfg.unknown_stop_cells:
+            self._obstacle_why = (
+                f"{n_unknown} UNKNOWN and {n_invalid} INVALID cells in the forward corridor"
+            )
+        # --- lens obstruction: one camera's sharpness collapsed in most judged cells
+        sharp = getattr(depth, "sharpness", None)
+        if sharp is not None:
+            s = np.asarray(sharp, dtype=np.float64)
+            if s.shape == (self.n_cameras, rows, cols):
+                judged = (labels >= 0) & np.isfinite(s).all(axis=0)
+                n_judged = int(np.count_nonzero(judged))
+                if n_judged >= max(4, (rows * cols) // 4):
+                    sj = s[:, judged]
+                    for i in range(self.n_cameras):
+                        others = np.delete(sj, i, axis=0).min(axis=0)
+                        frac = float(np.mean(sj[i] < cfg.sharpness_ratio * others))
+                        if frac >= cfg.sharpness_fraction:
+                            self._sharp_suspect[i] += 1
+                            if self._sharp_suspect[i] >= cfg.suspect_cycles:
+                                self._latch(
+                                    t,
+                                    "sharpness_collapse",
+                                    f"camera {i} is below "
+                                    f"{cfg.sharpness_ratio}x the others' sharpness in "
+                                    f"{frac:.0%} of the judged cells",
+                                    i,
+                                )
+                        else:
+                            self._sharp_suspect[i] = 0
+        # --- floor: self-test at start, persistent anomaly at run time
+        if self.expected_floor is None:
+            return
+        exp = np.asarray(self.expected_floor[rows - cfg.floor_rows :], dtype=np.int64)[:, None]
+        floor = labels[rows - cfg.floor_rows :, :]
+        if not self._self_test_done:
+            self._self_test_frames += 1
+            self._self_test_hits += int(np.count_nonzero(floor == exp))
+            self._self_test_cells += floor.size
+            if self._self_test_frames >= cfg.self_test_frames:
+                self._self_test_done = True
+                frac = self._self_test_hits / self._self_test_cells
+                if frac < cfg.self_test_match:
+                    self._latch(
+                        t,
+                        "floor_self_test",
+                        f"the bottom {cfg.floor_rows} rows read "
+                        f"the expected {exp[:, 0].tolist()} in {frac:.0%} of cells over "
+                        f"{cfg.self_test_frames} stacks (need "
+                        f"{cfg.self_test_match:.0%}); last reading "
+                        f"{floor.tolist()}; refusing to drive",
+                    )
+            return
+        farther = (floor >= 0) & (floor < exp)
+        if float(np.mean(farther)) >= cfg.floor_anomaly_fraction:
+            if self._anomaly_since is None:
+                self._anomaly_since = t
+            elif t - self._anomaly_since >= cfg.floor_anomaly_s:
+                self._latch(
+                    t,
+                    "floor_anomaly",
+                    f"the floor rows read farther than expected "
+                    f"{exp[:, 0].tolist()} for {t - self._anomaly_since:.1f} s: "
+                    f"{floor.tolist()}",
+                )
+        else:
+            self._anomaly_since = None
+
+    def report_error(self, t: float, where: str, exc: BaseException) -> None:
+        """Latch ``<where>_error`` for an exception raised inside perception or control."""
+        kind = f"{where}_error"
+        if kind not in FAULT_KINDS:
+            kind = "monitor_error"
+        self._latch(
+            float(t) if _finite(t) else (self._last_t or 0.0), kind, f"{type(exc).__name__}: {exc}"
+        )
+
+    # ------------------------------------------------------------ command
+    def command(self, t: float, raw: Any, *, compute_s: float = 0.0) -> Decision:
+        """The command to actuate this cycle: stop, hold, or the clamped controller command.
+
+        Parameters
+        ----------
+        t : float, s
+        raw : Command-like or None
+            The controller's command (anything with ``v`` and ``omega``), ``None`` when the
+            controller did not run this cycle.
+        compute_s : float, s
+            Processing time of this cycle (added to the frame age when
+            ``config.count_compute_latency``).
+        """
+        cfg = self.config
+        t = float(t) if _finite(t) else (self._last_t or 0.0)
+        clamped: Command | None = None
+        if raw is not None:
+            reason = getattr(raw, "reason", "") or "controller"
+            clamped, finite = clamp_command(
+                getattr(raw, "v", math.nan),
+                getattr(raw, "omega", math.nan),
+                v_min=cfg.v_min_m_s,
+                v_max=cfg.v_max_m_s,
+                omega_max=cfg.omega_max_rad_s,
+                reason=str(reason),
+            )
+            if not finite:
+                self._latch(
+                    t,
+                    "nonfinite_command",
+                    f"controller returned v={getattr(raw, 'v', None)!r}, "
+                    f"omega={getattr(raw, 'omega', None)!r}",
+                )
+        if self._fresh:
+            age = self._frame_age + (max(compute_s, 0.0) if cfg.count_compute_latency else 0.0)
+            if age > cfg.latency_budget_s:
+                self._latch(
+                    t,
+                    "latency",
+                    f"frame age at decision {age * 1e3:.0f} ms > budget "
+                    f"{cfg.latency_budget_s * 1e3:.0f} ms",
+                )
+        state: State
+        if self._faults:
+            state = "fault"
+            cmd = Command(0.0, 0.0, f"fault:{self._faults[0].kind}")
+            self._stop_active, self._clean = False, 0
+            self._speed_window.clear()
+        elif not self._self_test_done:
+            state = "obstacle_stop"
+            cmd = Command(0.0, 0.0, "self_test")
+        elif not (self._fresh and self._judged):
+            # No usable stack this cycle, inside the timeout: hold the last safe command (the
+            # stopping budget covers it).
+            if self._last_cmd is None:
+                state, cmd = "obstacle_stop", Command(0.0, 0.0, "no_frame")
+            else:
+                state = self._last_state if self._last_state != "fault" else "obstacle_stop"
+                cmd = self._last_cmd
+        elif self._obstacle_why is not None:
+            state = "obstacle_stop"
+            if not self._stop_active:
+                ev = SafetyEvent(t, "obstacle_stop", self._obstacle_why)
+                self._cycle_events.append(ev)
+                self._log.append(ev)
+            self._stop_active, self._clean = True, 0
+            self._speed_window.clear()
+            omega = clamped.omega if (clamped is not None and cfg.obstacle_stop_turn) else 0.0
+            cmd = Command(0.0, omega, "obstacle_stop")
+        elif self._stop_active and self._clean + 1 < cfg.resume_cycles:
+            self._clean += 1
+            state = "obstacle_stop"
+            omega = clamped.omega if (clamped is not None and cfg.obstacle_stop_turn) else 0.0
+            cmd = Command(0.0, omega, "obstacle_stop")
+        else:
+            self._stop_active, self._clean = False, 0
+            state = "ok"
+            if clamped is None:
+                cmd = Command(0.0, 0.0, "no_command")
+            else:
+                # Debounce speed-ups: slowing acts at once, speeding up only once the higher
+                # speed has held for resume_cycles cycles (no oscillation at a threshold).
+                self._speed_window.append(clamped.v)
+                v = min(self._speed_window)
+                cmd = clamped if v == clamped.v else Command(v, clamped.omega, clamped.reason)
+        self._last_cmd, self._last_state = cmd, state
+        events = tuple(str(e) for e in self._cycle_events)
+        self._cycle_events = []
+        self._fresh = False
+        self._judged = False
+        return Decision(cmd, state, events)
+
+
+def _finite(t: Any) -> bool:
+    try:
+        return math.isfinite(float(t))
+    except (TypeError, ValueError):
+        return False

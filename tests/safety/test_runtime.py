@@ -1,0 +1,130 @@
+"""Pipeline: the shared runtime loop, end to end with the real perception and controller."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _safety_synth import FLOOR, SynthStack
+
+from focusnav import Command, ConfigError, InputError, PaperController, SafetyConfig
+from focusnav.runtime import Pipeline, StepResult
+
+DT = 0.25
+
+
+def test_bare_floor_drives_after_self_test(rig, floor_source, rng) -> None:
+    p = Pipeline(rig=rig)
+    rs = [p.step(k * DT, floor_source.frame(rng)) for k in range(8)]
+    assert all(isinstance(r, StepResult) for r in rs)
+    assert [r.command.reason for r in rs[:3]] == ["self_test"] * 3
+    assert [r.state for r in rs[3:]] == ["ok"] * 5
+    assert rs[-1].command == Command(0.3048, 0.0, "clear")
+    assert (rs[-1].depth.labels == FLOOR).all() and rs[-1].raw is not None
+    assert rs[-1].latency_s > 0 and rs[-1].t == 7 * DT
+
+
+def test_exception_inside_perception_is_a_latched_fault(rig, floor_source, rng) -> None:
+    calls = []
+
+    def flaky(images, **kw):
+        calls.append(1)
+        if len(calls) == 6:
+            raise RuntimeError("sensor driver exploded")
+        from focusnav import depth_map
+
+        return depth_map(images, **kw)
+
+    p = Pipeline(rig=rig, perception=flaky)
+    rs = [p.step(k * DT, floor_source.frame(rng)) for k in range(10)]
+    assert rs[4].state == "ok" and rs[4].command.v > 0
+    assert rs[5].state == "fault" and rs[5].depth is None and rs[5].raw is None
+    assert rs[5].events == ("perception_error: RuntimeError: sensor driver exploded",)
+    assert all(
+        r.state == "fault" and r.command == Command(0.0, 0.0, "fault:perception_error")
+        for r in rs[5:]
+    )
+    p.reset()  # explicit reset re-runs the self-test, then drives again
+    rs = [p.step((10 + k) * DT, floor_source.frame(rng)) for k in range(5)]
+    assert rs[-1].state == "ok" and rs[-1].command.v > 0
+
+
+def test_perception_input_error_is_caught(rig, rng) -> None:
+    def strict(images, **kw):
+        raise InputError("images: nope")
+
+    p = Pipeline(rig=rig, perception=strict)
+    r = p.step(0.0, SynthStack().frame(rng))
+    assert r.state == "fault" and r.events == ("perception_error: InputError: images: nope",)
+
+
+def test_exception_inside_controller_is_a_latched_fault(rig, floor_source, rng) -> None:
+    class Broken:
+        def step(self, labels):
+            raise ZeroDivisionError("oops")
+
+    cfg = SafetyConfig(floor_self_test=False)
+    from focusnav import SafetyMonitor
+
+    p = Pipeline(rig=rig, controller=Broken(), monitor=SafetyMonitor(cfg, rig=rig))
+    r = p.step(0.0, floor_source.frame(rng))
+    assert r.state == "fault" and r.events == ("controller_error: ZeroDivisionError: oops",)
+    assert r.command == Command(0.0, 0.0, "fault:controller_error")
+
+
+def test_bug_in_monitor_still_stops(rig, floor_source, rng, monkeypatch) -> None:
+    p = Pipeline(rig=rig)
+
+    def boom(*a, **k):
+        raise KeyError("bug")
+
+    monkeypatch.setattr(p.monitor, "check_depth", boom)
+    r = p.step(0.0, floor_source.frame(rng))
+    assert r.state == "fault" and r.command == Command(0.0, 0.0, "fault:monitor_error")
+    monkeypatch.undo()
+    assert p.step(DT, floor_source.frame(rng)).state == "fault"  # latched
+
+
+def test_garbage_images_never_raise(rig, rng) -> None:
+    p = Pipeline(rig=rig)
+    for k, junk in enumerate(
+        [
+            "not an image",
+            3.5,
+            [None, None, None],
+            np.zeros((2, 2)),
+            np.zeros((3, 120, 160), dtype=bool),
+            np.zeros((3, 120, 160), dtype=object),
+        ]
+    ):
+        r = p.step(k * DT, junk)  # type: ignore[arg-type]
+        assert r.state == "fault" and r.command.v == 0 and r.command.omega == 0
+
+
+def test_controller_sees_the_labels(rig, rng) -> None:
+    lab = FLOOR.copy()
+    lab[4, 0] = 2  # something close at the bottom left: turn right, slow
+    seen = []
+
+    class Spy(PaperController):
+        def step(self, labels):
+            seen.append(np.array(labels))
+            return super().step(labels)
+
+    from focusnav import SafetyMonitor
+
+    mon = SafetyMonitor(SafetyConfig(floor_self_test=False), rig=rig)
+    p = Pipeline(rig=rig, controller=Spy(), monitor=mon)
+    r = p.step(0.0, SynthStack(lab).frame(rng))
+    assert (seen[0] == lab).all()
+    assert r.command.omega < 0 and 0 < r.command.v < 0.3048  # REP-103: obstacle left -> right
+
+
+def test_pipeline_validates_its_parts(rig) -> None:
+    from focusnav import Rig, SafetyMonitor
+
+    with pytest.raises(ConfigError, match="rig"):
+        Pipeline(rig="paper")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="controller"):
+        Pipeline(rig=rig, controller=object())
+    with pytest.raises(ConfigError, match="monitor: built for"):
+        Pipeline(rig=rig, monitor=SafetyMonitor(rig=Rig(grid=(4, 8))))
