@@ -1,1 +1,41 @@
-"""focusnav.sim"""
+"""The simulator: worlds, the Nomad 150, people, scenarios, the closed loop and metrics.
+
+Public names: :class:`World`, :class:`WorldBuilder`, :func:`world_from_dict`,
+:class:`Nomad150`, :class:`Scenario`, :func:`load_scenario`, :func:`list_scenarios`,
+:func:`simulate`, :class:`SimResult`, :func:`write_report`. The renderer lives in
+:mod:`focusnav.sim.render`, the sensor model in :mod:`focusnav.sim.sensor`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from focusnav.sim.robot import Nomad150
+from focusnav.sim.scenarios import Scenario, list_scenarios, load_scenario
+from focusnav.sim.world import World, WorldBuilder, world_from_dict
+
+__all__ = [
+    "Nomad150",
+    "Scenario",
+    "SimResult",
+    "World",
+    "WorldBuilder",
+    "list_scenarios",
+    "load_scenario",
+    "simulate",
+    "world_from_dict",
+    "write_report",
+]
+
+
+def __getattr__(name: str) -> Any:
+    # the loop and the report pull in the renderer, the runtime and matplotlib: load lazily
+    if name in ("simulate", "SimResult"):
+        from focusnav.sim import run
+
+        return getattr(run, name)
+    if name == "write_report":
+        from focusnav.sim.report import write_report
+
+        return write_report
+    raise AttributeError(f"module 'focusnav.sim' has no attribute {name!r}")

@@ -1,0 +1,335 @@
+"""The closed loop: render -> depth map -> controller -> safety -> Nomad 150, at 4 Hz.
+
+Each control cycle ``k`` at ``t = k * cycle_s``:
+
+1. the scene at ``t`` (static world plus the people where they are) is rendered from the
+   robot's pose by the three defocused cameras (:class:`focusnav.sim.render.Renderer`);
+2. optional fault injection alters the render or the frames (``faults``);
+3. :class:`focusnav.runtime.Pipeline` turns the images into a depth map
+   (``focusnav.depth_map``), a controller command (``PaperController``) and a safe command;
+4. the command is queued: the robot actuates the command of cycle ``k - latency_cycles``
+   (one cycle of latency), under its velocity and acceleration limits, over
+   ``robot.substeps`` physics sub-steps, while the people move;
+5. collisions, falls and the metrics are accounted per sub-step.
+
+The depth map always comes from the rendered images: nothing here reads depth from the
+geometry. A run is deterministic in its ``seed``: the people's and the renderer's random
+streams are spawned from it, so the same seed gives the same frames (see
+``SimResult.frames_sha256``) and the same metrics.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from focusnav._util import ConfigError
+from focusnav.sim.metrics import MetricsRecorder
+from focusnav.sim.people import Crowd
+from focusnav.sim.robot import RobotState, step_robot
+from focusnav.sim.scenarios import Scenario, load_scenario
+
+__all__ = ["FaultSource", "SimResult", "Snapshot", "simulate"]
+
+
+class FaultSource(Protocol):
+    """What the loop needs from a fault injector (``focusnav.sim.faults.FaultInjector``)."""
+
+    def render_overrides(self, t: float) -> dict[str, Any]: ...
+
+    def apply(self, t: float, images: NDArray[np.uint8]) -> NDArray[np.uint8] | None: ...
+
+    def report(self) -> dict[str, Any]: ...
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """One moment kept for the report: the camera images and the depth map."""
+
+    t: float
+    pose: tuple[float, float, float]
+    images: NDArray[np.uint8]
+    labels: NDArray[np.int8] | None
+    reason: str
+    state: str
+
+
+@dataclass
+class SimResult(Mapping[str, Any]):
+    """What :func:`simulate` returns; as a mapping it reads as its ``metrics``.
+
+    Attributes
+    ----------
+    metrics : dict
+        The metrics object (``metrics.json``).
+    events : list of Event
+    path : (k, 7) ndarray of float64
+        Per cycle: ``t, x, y, yaw, v, omega, base_z`` (s, m, m, rad, m/s, rad/s, m).
+    snapshots : list of Snapshot
+        A few moments (evenly spaced, plus the first detections and contacts).
+    movie : list of dict
+        Sub-sampled frames for the animation: ``t``, ``pose``, ``people`` (primitives),
+        ``image`` (middle camera), ``labels``.
+    frames_sha256 : str
+        Hash of every rendered frame, in order (determinism check).
+    """
+
+    scenario: Scenario
+    seed: int
+    metrics: dict[str, Any]
+    events: list[Any]
+    path: NDArray[np.float64]
+    snapshots: list[Snapshot] = field(default_factory=list)
+    movie: list[dict[str, Any]] = field(default_factory=list)
+    frames_sha256: str = ""
+
+    def __getitem__(self, key: str) -> Any:
+        return self.metrics[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.metrics)
+
+    def __len__(self) -> int:
+        return len(self.metrics)
+
+
+def _build_pipeline(scenario: Scenario, pipeline: Any) -> Any:
+    if pipeline is not None:
+        return pipeline
+    try:
+        from focusnav.runtime import Pipeline
+    except ImportError as exc:  # pragma: no cover - the runtime ships with the package
+        raise ConfigError(f"the closed loop needs focusnav.runtime.Pipeline: {exc}") from None
+    from focusnav import PaperController
+
+    controller = PaperController(
+        period_s=scenario.robot.cycle_s, n_labels=max(scenario.rig.n_cameras, 3)
+    )
+    return Pipeline(rig=scenario.rig, controller=controller, measure="sad")
+
+
+def _build_renderer(scenario: Scenario) -> Any:
+    from focusnav.sim.render import Renderer
+    from focusnav.sim.sensor import SensorModel
+
+    try:
+        sensor = SensorModel(**scenario.sensor)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{scenario.source}: sensor: {exc}") from None
+    return Renderer(scenario.rig, sensor=sensor)
+
+
+def simulate(
+    scenario: Scenario | str | Path,
+    *,
+    duration_s: float | None = None,
+    seed: int = 0,
+    overrides: Mapping[str, Any] | None = None,
+    faults: FaultSource | None = None,
+    pipeline: Any = None,
+    renderer: Any = None,
+    progress: bool = False,
+    snapshots: int = 4,
+    movie_frames: int = 120,
+    on_cycle: Callable[[int, float], None] | None = None,
+) -> SimResult:
+    """Run a scenario in closed loop and measure it.
+
+    Parameters
+    ----------
+    scenario : Scenario, str or Path
+        A loaded scenario, a shipped scenario's name or a scenario file.
+    duration_s : float, s, optional
+        Simulated time (default: the scenario's ``duration_s``).
+    seed : int
+        Seeds the people and the sensor noise.
+    overrides : mapping, optional
+        ``--set`` style key paths (only when ``scenario`` is a name or a path).
+    faults : FaultSource, optional
+        Fault injection (render overrides and frame corruption per cycle).
+    pipeline : object, optional
+        A ``focusnav.runtime.Pipeline`` (default: one with ``PaperController`` and the
+        default safety monitor for the scenario's rig).
+    renderer : object, optional
+        A ``focusnav.sim.render.Renderer`` (default: one for the scenario's rig and sensor).
+    progress : bool
+        Show a tqdm bar on stderr.
+    snapshots : int
+        Evenly spaced moments kept for the report (plus first events).
+    movie_frames : int
+        At most this many frames are kept for the animation (0: none).
+    on_cycle : callable ``(k, t)``, optional
+        Called after every cycle.
+
+    Returns
+    -------
+    SimResult
+    """
+    if isinstance(scenario, str | Path):
+        scenario = load_scenario(scenario, overrides=overrides)
+    elif overrides:
+        raise ConfigError(
+            "simulate: overrides apply to a scenario name or path, not a loaded Scenario"
+        )
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ConfigError(f"simulate: seed: expected an integer >= 0, got {seed!r}")
+    T = scenario.duration_s if duration_s is None else float(duration_s)
+    if not (math.isfinite(T) and T > 0):
+        raise ConfigError(
+            f"simulate: duration_s: expected a positive number of seconds, got {duration_s!r}"
+        )
+    robot, world = scenario.robot, scenario.world
+    cycle = robot.cycle_s
+    n_cycles = max(1, round(T / cycle))
+    ss = np.random.SeedSequence(int(seed))
+    people_ss, render_ss = ss.spawn(2)
+    people_rng, render_rng = np.random.default_rng(people_ss), np.random.default_rng(render_ss)
+
+    renderer = renderer if renderer is not None else _build_renderer(scenario)
+    pipe = _build_pipeline(scenario, pipeline)
+    crowd = Crowd(world, rng=people_rng)
+    sx, sy, syaw = world.start
+    state = RobotState(sx, sy, syaw, base_z=world.floor_height(sx, sy))
+    rec = MetricsRecorder(world, robot, scenario=scenario.name, seed=int(seed))
+    statics = list(world.primitives)
+    from focusnav.control import Command
+
+    queue: list[Any] = [Command(0.0, 0.0, "startup")] * robot.latency_cycles
+    digest = hashlib.sha256()
+    path = np.zeros((n_cycles, 7))
+    snaps: list[Snapshot] = []
+    snap_at = {round((i + 0.5) * n_cycles / max(snapshots, 1)) for i in range(snapshots)}
+    firsts: set[str] = set()
+    movie: list[dict[str, Any]] = []
+    movie_every = max(1, math.ceil(n_cycles / movie_frames)) if movie_frames > 0 else 0
+    dt = cycle / robot.substeps
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=n_cycles, unit="cycle", desc=scenario.name, leave=False, dynamic_ncols=True
+        )
+    wall0 = time.perf_counter()
+    end_reason = "duration"
+    k_done = 0
+    try:
+        for k in range(n_cycles):
+            t = k * cycle
+            people = crowd.primitives()
+            scene = world.scene(people)
+            render_kw = dict(faults.render_overrides(t)) if faults is not None else {}
+            rr = renderer.render(
+                scene,
+                pose=(state.x, state.y, state.yaw),
+                rng=render_rng,
+                base_z=state.base_z,
+                **render_kw,
+            )
+            images = np.asarray(rr.images)
+            digest.update(images.tobytes())
+            frame = faults.apply(t, images) if faults is not None else images
+            res = pipe.step(t, frame)
+            queue.append(res.command)
+            command = queue.pop(0)
+            raw_reason = res.raw.reason if res.raw is not None else None
+            labels = None if res.depth is None else np.asarray(res.depth.labels)
+            rec.cycle(
+                t,
+                state,
+                got_frame=frame is not None,
+                got_depth=res.depth is not None,
+                reason=raw_reason,
+                pipeline_state=str(res.state),
+            )
+            path[k] = (t, state.x, state.y, state.yaw, state.v, state.omega, state.base_z)
+            n_events = len(rec.events)
+            # physics over [t, t + cycle] with the command of cycle k - latency
+            for j in range(robot.substeps):
+                ts = t + (j + 1) * dt
+                crowd.step(ts, dt, state.x, state.y, state.yaw, robot.radius_m)
+                people = crowd.primitives()
+                prev = (state.x, state.y)
+                _, fell = step_robot(
+                    state,
+                    command.v,
+                    command.omega,
+                    dt,
+                    robot=robot,
+                    solids=statics + people,
+                    floor_height=world.floor_height,
+                )
+                rec.substep(ts, dt, prev, state, statics, people, fell)
+            k_done = k + 1
+            new_kinds = (
+                {e.kind for e in rec.events[n_events:]}
+                - firsts
+                - {"doorway_pass", "dropoff_approach"}
+            )
+            if k in snap_at or new_kinds:
+                firsts |= new_kinds
+                snaps.append(
+                    Snapshot(
+                        t,
+                        (float(path[k, 1]), float(path[k, 2]), float(path[k, 3])),
+                        images.copy(),
+                        labels,
+                        str(raw_reason or ""),
+                        str(res.state),
+                    )
+                )
+            if movie_every and k % movie_every == 0:
+                movie.append(
+                    {
+                        "t": t,
+                        "pose": tuple(path[k, 1:4]),
+                        "people": crowd_snapshot(crowd),
+                        "image": images[len(images) // 2].copy(),
+                        "labels": labels,
+                        "reason": str(raw_reason or ""),
+                        "state": str(res.state),
+                    }
+                )
+            if bar is not None:
+                bar.update(1)
+            if on_cycle is not None:
+                on_cycle(k, t)
+            if state.fallen:
+                end_reason = "fall"
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - wall0
+    extra: dict[str, Any] = {
+        "end_reason": end_reason,
+        "sim_speed_x": round(k_done * cycle / wall, 3) if wall else None,
+        "render_size_px": [scenario.rig.width_px, scenario.rig.height_px],
+        "frames_sha256": digest.hexdigest(),
+    }
+    if faults is not None:
+        extra["faults"] = faults.report()
+    metrics = rec.result(wall_time_s=wall, extra=extra)
+    return SimResult(
+        scenario=scenario,
+        seed=int(seed),
+        metrics=metrics,
+        events=list(rec.events),
+        path=path[:k_done],
+        snapshots=snaps,
+        movie=movie,
+        frames_sha256=digest.hexdigest(),
+    )
+
+
+def crowd_snapshot(crowd: Crowd) -> list[Any]:
+    """The people's primitives now (for drawing)."""
+    return crowd.primitives()

@@ -1,0 +1,295 @@
+"""Shipped scenarios (one per experiment of the paper) and the scenario file format.
+
+A scenario is one TOML file::
+
+    name = "doorway"
+    description = "One line for `focusnav scenarios`."
+    duration_s = 120.0          # default run length
+
+    [rig]                       # any focusnav.Rig field (short aliases: height, pitch, ...)
+    height_m = 0.82
+    [robot]                     # any focusnav.sim.Nomad150 field
+    max_speed_m_s = 0.3048
+    [sensor]                    # any focusnav.sim.sensor.SensorModel field
+    [world]                     # see focusnav.sim.world.world_from_dict
+    bounds = [-1, -3, 9, 3]
+    [[world.floors]]
+    rect = [-1, -3, 9, 3]
+
+Overrides (``focusnav sim --set KEY=VALUE``) are applied to the parsed file before it is
+validated, so ``rig.height=0.70``, ``world.illuminance=0.5`` and
+``world.obstacles[2].radius=0.3`` all work, and unknown keys get a did-you-mean.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from focusnav._util import ConfigError, did_you_mean
+from focusnav.rig import Rig
+from focusnav.sim.robot import Nomad150
+from focusnav.sim.world import World, world_from_dict
+
+__all__ = [
+    "DEFAULT_SCENARIO",
+    "Scenario",
+    "apply_overrides",
+    "list_scenarios",
+    "load_scenario",
+    "parse_value",
+    "scenario_from_dict",
+]
+
+#: What ``focusnav sim`` runs without arguments.
+DEFAULT_SCENARIO = "empty-floor"
+
+_SUFFIXES = ("_m", "_deg", "_px", "_m_s", "_rad_s", "_m_s2", "_rad_s2", "_s")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A world, the robot and the rig that drives through it.
+
+    Parameters
+    ----------
+    name, description : str
+    world : World
+    rig : focusnav.Rig
+    robot : Nomad150
+    sensor : dict
+        Keyword arguments of ``focusnav.sim.sensor.SensorModel``.
+    duration_s : float, s
+        Default run length.
+    source : str
+        Where it was loaded from.
+    """
+
+    name: str
+    description: str
+    world: World
+    rig: Rig
+    robot: Nomad150
+    sensor: dict[str, Any] = field(default_factory=dict)
+    duration_s: float = 180.0
+    source: str = ""
+
+
+def _scenario_dir() -> Path:
+    return Path(str(resources.files("focusnav.sim.scenarios")))
+
+
+def list_scenarios() -> list[dict[str, str]]:
+    """The shipped scenarios as ``[{"name": ..., "description": ...}]``, sorted by name."""
+    out = []
+    for p in sorted(_scenario_dir().glob("*.toml")):
+        with p.open("rb") as fh:
+            data = tomllib.load(fh)
+        out.append(
+            {"name": str(data.get("name", p.stem)), "description": str(data.get("description", ""))}
+        )
+    return out
+
+
+def _resolve(name_or_path: str | Path) -> Path:
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise ConfigError(f"scenario file {str(p)!r} does not exist")
+        return p
+    shipped = {q.stem: q for q in _scenario_dir().glob("*.toml")}
+    if str(name_or_path) not in shipped:
+        raise ConfigError(
+            f"unknown scenario {str(name_or_path)!r}{did_you_mean(str(name_or_path), shipped)} "
+            f"(shipped: {', '.join(sorted(shipped))}; or give a path to a .toml file)"
+        )
+    return shipped[str(name_or_path)]
+
+
+def load_scenario(
+    name_or_path: str | Path, *, overrides: Mapping[str, Any] | None = None
+) -> Scenario:
+    """Load a shipped scenario by name, or a scenario TOML file by path.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        ``"empty-floor"``, ``"memorial-court"``, ... (see :func:`list_scenarios`) or a file.
+    overrides : mapping of str to value, optional
+        Dotted key paths to set before validation (see :func:`apply_overrides`).
+
+    Raises
+    ------
+    ConfigError
+        Unknown scenario (with did-you-mean), TOML syntax errors (with line and column),
+        invalid values or unknown keys (naming the file and key path).
+    """
+    p = _resolve(name_or_path)
+    try:
+        with p.open("rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: {exc}") from None
+    if overrides:
+        data = apply_overrides(data, overrides, source="--set")
+    return scenario_from_dict(data, source=str(p) if p.parent != _scenario_dir() else p.name)
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: a TOML value (``0.7``, ``true``, ``[0.4, 1, 2]``) or a bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+_INDEX = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\[(\d+)\]$")
+
+
+def _dataclass_key(section: str, key: str) -> str:
+    """Resolve ``key`` (maybe a short alias) against the fields of a section's dataclass."""
+    known: list[str]
+    if section == "rig":
+        known = [f.name for f in fields(Rig)]
+    elif section == "robot":
+        known = [f.name for f in fields(Nomad150)]
+    else:
+        try:
+            from focusnav.sim.sensor import SensorModel
+        except ImportError:
+            return key
+        known = [f.name for f in fields(SensorModel)]
+    if key in known:
+        return key
+    for suf in _SUFFIXES:
+        if key + suf in known:
+            return key + suf
+    raise ConfigError(
+        f"{section} has no parameter {key!r}{did_you_mean(key, known)} (known: {', '.join(known)})"
+    )
+
+
+def apply_overrides(
+    data: Mapping[str, Any], overrides: Mapping[str, Any], *, source: str = ""
+) -> dict[str, Any]:
+    """A copy of a scenario table with dotted key paths set.
+
+    ``rig.height=0.70`` (aliases drop the unit suffix), ``robot.max_speed_m_s=0.2``,
+    ``sensor.read_noise_dn=2``, ``world.illuminance=0.5``, ``world.obstacles[2].radius=0.3``,
+    ``duration_s=60``. Rig, robot and sensor names are checked here; world keys when the
+    world is validated.
+    """
+    import copy
+
+    out: dict[str, Any] = copy.deepcopy(dict(data))
+    pre = f"{source}: " if source else ""
+    for dotted, value in overrides.items():
+        parts = dotted.split(".")
+        if not all(parts):
+            raise ConfigError(f"{pre}{dotted!r}: expected a dotted key such as rig.height_m")
+        if parts[0] in ("rig", "robot", "sensor"):
+            if len(parts) != 2:
+                raise ConfigError(f"{pre}{dotted!r}: expected {parts[0]}.NAME")
+            parts[1] = _dataclass_key(parts[0], parts[1])
+            if parts[0] == "rig" and isinstance(value, list):
+                value = tuple(value)
+        elif parts[0] not in ("world", "name", "description", "duration_s"):
+            top = ["rig", "robot", "sensor", "world", "duration_s"]
+            raise ConfigError(
+                f"{pre}{dotted!r}: unknown section {parts[0]!r}{did_you_mean(parts[0], top)}"
+            )
+        node: Any = out
+        walked = []
+        for part in parts[:-1]:
+            m = _INDEX.match(part)
+            key, idx = (m.group(1), int(m.group(2))) if m else (part, None)
+            walked.append(part)
+            if key not in node:
+                if idx is None and part in ("rig", "robot", "sensor", "world"):
+                    node[key] = {}
+                else:
+                    raise ConfigError(
+                        f"{pre}{'.'.join(walked)}: no such table{did_you_mean(key, node)}"
+                    )
+            node = node[key]
+            if idx is not None:
+                if not isinstance(node, list) or idx >= len(node):
+                    n = len(node) if isinstance(node, list) else 0
+                    raise ConfigError(f"{pre}{'.'.join(walked)}: index out of range ({n} items)")
+                node = node[idx]
+            if not isinstance(node, dict):
+                raise ConfigError(f"{pre}{'.'.join(walked)}: not a table")
+        node[parts[-1]] = value
+    return out
+
+
+_TOP = ("name", "description", "duration_s", "rig", "robot", "sensor", "world")
+
+
+def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario:
+    """Validate a parsed scenario table into a :class:`Scenario` (see the module doc)."""
+    pre = f"{source}: " if source else ""
+    for k in data:
+        if k not in _TOP:
+            raise ConfigError(f"{pre}{k}: unknown key{did_you_mean(k, _TOP)}")
+    name = data.get("name")
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"{pre}name: expected a non-empty string, got {name!r}")
+    desc = data.get("description", "")
+    if not isinstance(desc, str):
+        raise ConfigError(f"{pre}description: expected a string, got {desc!r}")
+    dur = data.get("duration_s", 180.0)
+    if (
+        isinstance(dur, bool)
+        or not isinstance(dur, int | float)
+        or not math.isfinite(dur)
+        or dur <= 0
+    ):
+        raise ConfigError(f"{pre}duration_s: expected a positive number of seconds, got {dur!r}")
+    sections: dict[str, dict[str, Any]] = {}
+    for sec in ("rig", "robot", "sensor"):
+        raw = data.get(sec, {})
+        if not isinstance(raw, Mapping):
+            raise ConfigError(f"{pre}{sec}: expected a table, got {raw!r}")
+        sections[sec] = {}
+        for k, v in raw.items():
+            try:
+                key = _dataclass_key(sec, k)
+            except ConfigError as exc:
+                raise ConfigError(f"{pre}{sec}.{k}: {exc}") from None
+            sections[sec][key] = tuple(v) if isinstance(v, list) else v
+    try:
+        rig = Rig(**sections["rig"])
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{pre}rig: {exc}") from None
+    try:
+        robot = Nomad150(**sections["robot"])
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{pre}{exc}") from None
+    if "world" not in data:
+        raise ConfigError(f"{pre}world: missing (a [world] table is required)")
+    world = world_from_dict(data["world"], source=source, path="world")
+    if not world.name:
+        world = _renamed(world, name)
+    return Scenario(
+        name=name,
+        description=desc,
+        world=world,
+        rig=rig,
+        robot=robot,
+        sensor=sections["sensor"],
+        duration_s=float(dur),
+        source=source,
+    )
+
+
+def _renamed(world: World, name: str) -> World:
+    from dataclasses import replace
+
+    return replace(world, name=name)

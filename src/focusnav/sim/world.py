@@ -1,0 +1,1168 @@
+"""Worlds: floors at several heights, walls with doorways, furniture, people, light.
+
+A :class:`World` is the static geometry (a tuple of :mod:`~focusnav.sim.primitives`) plus
+the specifications of the moving people, the robot's start pose and the metadata the
+metrics need (doorway line segments; dropoff edges are derived from the floors).
+
+Worlds are written as TOML tables (see :func:`world_from_dict`, :func:`load_world`) or
+built in Python with :class:`WorldBuilder`::
+
+    world = (
+        WorldBuilder(bounds=(-1, -3, 9, 3))
+        .floor((-1, -3, 9, 3), z=0.0, material="carpet")
+        .wall((4, -3), (4, 3), doorways=[(3.0, 0.838)])
+        .cylinder(2.0, 0.5, radius=0.2, height=1.0)
+        .build()
+    )
+
+Conventions: REP-103 world frame (x, y horizontal, z up, metres); yaw in radians inside,
+``_deg`` keys in files. Floors are boxes of ``kind="floor"`` whose top is walkable; the
+floor height at a point is the highest floor top containing it (``-inf`` when none).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from focusnav._util import ConfigError, did_you_mean
+from focusnav.sim.primitives import Box, Cylinder, Kind, Material, Primitive, Scene
+from focusnav.sim.textures import texture_names
+
+__all__ = [
+    "BEHAVIOURS",
+    "TEXTURES",
+    "CrowdSpec",
+    "Doorway",
+    "DropoffEdge",
+    "PersonSpec",
+    "RingSpec",
+    "World",
+    "WorldBuilder",
+    "world_from_dict",
+]
+
+#: Texture names a material may use (the renderer's procedural textures).
+TEXTURES: tuple[str, ...] = tuple(texture_names())
+
+#: Behaviours of a moving person.
+BEHAVIOURS: tuple[str, ...] = ("static", "random_walk", "approach", "herd")
+
+#: A floor edge counts as a dropoff when the floor beyond it is lower by more than this (m).
+DROPOFF_MIN_M = 0.05
+
+Rect = tuple[float, float, float, float]
+
+
+# --------------------------------------------------------------------------- records
+@dataclass(frozen=True)
+class Doorway:
+    """The line segment across a doorway's gap (wall centre line), for ``doorway_passes``."""
+
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+    name: str = ""
+
+    @property
+    def width_m(self) -> float:
+        return math.hypot(self.x1 - self.x0, self.y1 - self.y0)
+
+
+@dataclass(frozen=True)
+class DropoffEdge:
+    """A floor edge with a drop beyond it.
+
+    ``(nx, ny)`` is the unit normal pointing from the high side to the low side;
+    ``drop_m`` the height difference (m).
+    """
+
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+    nx: float
+    ny: float
+    drop_m: float
+
+    def distance(self, px: float, py: float) -> float:
+        """Horizontal distance from a point to the segment (m)."""
+        dx, dy = self.x1 - self.x0, self.y1 - self.y0
+        L2 = dx * dx + dy * dy
+        u = 0.0 if L2 == 0 else min(max(((px - self.x0) * dx + (py - self.y0) * dy) / L2, 0.0), 1.0)
+        return math.hypot(px - (self.x0 + u * dx), py - (self.y0 + u * dy))
+
+    def signed_offset(self, px: float, py: float) -> float:
+        """Offset of a point along the normal (m): < 0 on the high side, > 0 beyond."""
+        return (px - self.x0) * self.nx + (py - self.y0) * self.ny
+
+
+@dataclass(frozen=True)
+class PersonSpec:
+    """A moving person: a cylinder of ``radius`` and ``height`` driven by a behaviour.
+
+    Parameters
+    ----------
+    x, y : float, m
+        Start position.
+    behaviour : str
+        One of :data:`BEHAVIOURS`: ``static``; ``random_walk`` (waypoints in ``area``);
+        ``approach`` (walk at the robot, stop ``stop_gap_m`` short, wait, walk away);
+        ``herd`` (walk alongside the robot, slightly ahead, on the side away from ``goal``
+        so that the robot turns towards it).
+    speed_m_s : float, m/s
+        Walking speed.
+    area : (x0, y0, x1, y1) or None
+        Where waypoints are drawn (None: the world's bounds).
+    goal : (x, y) or None
+        The herding goal (``herd`` only; None: the side alternates every ~20 s).
+    start_s : float, s
+        Time the person starts moving.
+    """
+
+    x: float
+    y: float
+    behaviour: str = "random_walk"
+    speed_m_s: float = 0.8
+    radius_m: float = 0.22
+    height_m: float = 1.7
+    area: Rect | None = None
+    goal: tuple[float, float] | None = None
+    stop_gap_m: float = 0.3
+    pause_s: float = 2.0
+    start_s: float = 0.0
+    material: Material = field(default_factory=lambda: Material("cloth", albedo=0.45))
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class CrowdSpec:
+    """``count`` people placed at random in ``area`` by the episode's rng.
+
+    ``mix`` maps behaviours to relative weights; each person draws one.
+    """
+
+    count: int
+    area: Rect
+    mix: tuple[tuple[str, float], ...] = (("random_walk", 1.0),)
+    speed_m_s: tuple[float, float] = (0.5, 1.1)
+    goal: tuple[float, float] | None = None
+    start_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class RingSpec:
+    """Children holding hands who encircle the robot ("ring around the roses").
+
+    At ``start_s`` the ring forms around the robot's position ``approach_m`` wider than
+    ``radius_m`` and closes in at walking pace; it then circles at ``angular_speed_rad_s``
+    while its centre follows the robot at up to ``follow_m_s``. The joined hands are thin
+    boxes between neighbouring children at ``hand_height_m``.
+    """
+
+    children: int = 8
+    radius_m: float = 1.0
+    child_radius_m: float = 0.15
+    height_m: float = 1.15
+    hand_height_m: float = 0.7
+    angular_speed_rad_s: float = 0.25
+    follow_m_s: float = 0.1
+    approach_m: float = 1.5
+    start_s: float = 0.0
+    material: Material = field(default_factory=lambda: Material("cloth", albedo=0.55))
+
+
+# ----------------------------------------------------------------------------- world
+@dataclass(frozen=True)
+class World:
+    """Static geometry plus people specifications and metric metadata.
+
+    Parameters
+    ----------
+    primitives : tuple of Box or Cylinder
+        Static primitives (floors have ``kind="floor"``).
+    illuminance : float
+        Global light level (1 = bright indoor room).
+    sky : float
+        Radiance where rays hit nothing.
+    bounds : (x0, y0, x1, y1), m
+        The region of interest (plots, default waypoint area).
+    start : (x, y, yaw), m and rad
+        The robot's start pose.
+    people, crowds, rings
+        Moving people (see :mod:`focusnav.sim.people`).
+    doorways : tuple of Doorway
+        Gap line segments (``doorway_passes`` counts crossings).
+    name : str
+    """
+
+    primitives: tuple[Primitive, ...]
+    bounds: Rect
+    illuminance: float = 1.0
+    sky: float = 0.6
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    people: tuple[PersonSpec, ...] = ()
+    crowds: tuple[CrowdSpec, ...] = ()
+    rings: tuple[RingSpec, ...] = ()
+    doorways: tuple[Doorway, ...] = ()
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.floors:
+            raise ConfigError(f"world {self.name!r}: expected at least one floor, got none")
+        x, y, _ = self.start
+        if self.floor_height(x, y) == -math.inf:
+            raise ConfigError(f"world {self.name!r}: start ({x}, {y}) is not over any floor")
+
+    @property
+    def floors(self) -> tuple[Box, ...]:
+        return tuple(p for p in self.primitives if isinstance(p, Box) and p.kind == "floor")
+
+    @property
+    def obstacles(self) -> tuple[Primitive, ...]:
+        return tuple(p for p in self.primitives if p.kind != "floor")
+
+    def floor_height(self, x: float, y: float) -> float:
+        """Height of the walkable floor at ``(x, y)`` (m); ``-inf`` where there is none."""
+        h = -math.inf
+        for b in self._floor_list:
+            if b.z1 > h and b.contains_xy(x, y):
+                h = b.z1
+        return h
+
+    @property
+    def _floor_list(self) -> tuple[Box, ...]:
+        cached = self.__dict__.get("_floors_cache")
+        if cached is None:
+            cached = self.floors
+            object.__setattr__(self, "_floors_cache", cached)
+        return cached
+
+    def dropoff_edges(self, *, step_m: float = 0.05) -> tuple[DropoffEdge, ...]:
+        """Floor edges beyond which the floor is lower by more than 5 cm.
+
+        Each floor box's four edges are sampled every ``step_m``; a sample is a dropoff
+        where the box is the top floor just inside the edge and the floor just outside
+        is more than :data:`DROPOFF_MIN_M` lower. Consecutive samples merge into segments.
+        The world's outer boundary (no floor beyond) is not a dropoff edge: model a drop
+        with a lower floor. Driving off the boundary is still a fall.
+        """
+        cached = self.__dict__.get("_edges_cache")
+        if cached is not None:
+            return cached
+        eps = 0.02
+        edges: list[DropoffEdge] = []
+        for b in self.floors:
+            c, s = math.cos(b.yaw), math.sin(b.yaw)
+            hx, hy = b.lx / 2, b.ly / 2
+            # (start corner, end corner, outward normal) in the box frame
+            sides = [
+                ((-hx, -hy), (hx, -hy), (0.0, -1.0)),
+                ((hx, -hy), (hx, hy), (1.0, 0.0)),
+                ((hx, hy), (-hx, hy), (0.0, 1.0)),
+                ((-hx, hy), (-hx, -hy), (-1.0, 0.0)),
+            ]
+            for (u0, v0), (u1, v1), (nu, nv) in sides:
+                L = math.hypot(u1 - u0, v1 - v0)
+                n = max(int(L / step_m), 1)
+                nx, ny = c * nu - s * nv, s * nu + c * nv
+                run: list[tuple[float, float, float]] = []
+
+                def flush(
+                    run: list[tuple[float, float, float]] = run, nx: float = nx, ny: float = ny
+                ) -> None:
+                    if len(run) >= 2:
+                        (ax, ay, _), (bx, by, _) = run[0], run[-1]
+                        drop = min(d for _, _, d in run)
+                        edges.append(DropoffEdge(ax, ay, bx, by, nx, ny, drop))
+                    run.clear()
+
+                for i in range(n + 1):
+                    f = i / n
+                    u, v = u0 + f * (u1 - u0), v0 + f * (v1 - v0)
+                    px, py = b.x + c * u - s * v, b.y + s * u + c * v
+                    inside = self.floor_height(px - nx * eps, py - ny * eps)
+                    outside = self.floor_height(px + nx * eps, py + ny * eps)
+                    if (
+                        inside <= b.z1 + 1e-9
+                        and math.isfinite(outside)
+                        and b.z1 - outside > DROPOFF_MIN_M
+                    ):
+                        run.append((px, py, b.z1 - outside))
+                    else:
+                        flush()
+                flush()
+        out = tuple(edges)
+        object.__setattr__(self, "_edges_cache", out)
+        return out
+
+    def scene(self, dynamic: Iterable[Primitive] = ()) -> Scene:
+        """The :class:`Scene` at one instant: static primitives plus ``dynamic`` ones."""
+        return Scene(self.primitives + tuple(dynamic), illuminance=self.illuminance, sky=self.sky)
+
+
+# --------------------------------------------------------------------------- builder
+def _material(m: Material | str | None, default: str) -> Material:
+    if m is None:
+        return Material(default)
+    if isinstance(m, str):
+        return Material(m)
+    return m
+
+
+class WorldBuilder:
+    """Fluent Python builder of a :class:`World`; every method returns the builder.
+
+    Parameters
+    ----------
+    bounds : (x0, y0, x1, y1), m
+    illuminance, sky : float
+    start : (x, y, yaw_rad)
+    name : str
+    """
+
+    def __init__(
+        self,
+        *,
+        bounds: Sequence[float],
+        illuminance: float = 1.0,
+        sky: float = 0.6,
+        start: Sequence[float] = (0.0, 0.0, 0.0),
+        name: str = "",
+    ) -> None:
+        if len(bounds) != 4 or not (bounds[0] < bounds[2] and bounds[1] < bounds[3]):
+            raise ConfigError(
+                "WorldBuilder: bounds: expected (x0, y0, x1, y1) with x0 < x1 and y0 < y1, "
+                f"got {tuple(bounds)!r}"
+            )
+        self._bounds: Rect = (
+            float(bounds[0]),
+            float(bounds[1]),
+            float(bounds[2]),
+            float(bounds[3]),
+        )
+        self._illuminance = float(illuminance)
+        self._sky = float(sky)
+        self._start = (float(start[0]), float(start[1]), float(start[2]))
+        self._name = name
+        self._floors: list[tuple[Rect, float, Material, float, str]] = []
+        self._prims: list[Primitive] = []
+        self._people: list[PersonSpec] = []
+        self._crowds: list[CrowdSpec] = []
+        self._rings: list[RingSpec] = []
+        self._doorways: list[Doorway] = []
+        self._lights: list[tuple[Rect, float]] = []
+
+    # floors -----------------------------------------------------------------
+    def floor(
+        self,
+        rect: Sequence[float],
+        *,
+        z: float = 0.0,
+        material: Material | str | None = None,
+        light: float = 1.0,
+        name: str = "",
+    ) -> WorldBuilder:
+        """A walkable floor region ``rect = (x0, y0, x1, y1)`` with its top at ``z`` (m).
+
+        Floor boxes extend down to below the lowest floor, so a raised region is a
+        solid step whose sides are the risers.
+        """
+        r = _rect(rect, "floor rect")
+        self._floors.append((r, float(z), _material(material, "carpet"), float(light), name))
+        return self
+
+    def stairs(
+        self,
+        rect: Sequence[float],
+        *,
+        z_bottom: float,
+        z_top: float,
+        steps: int,
+        up: str = "+x",
+        material: Material | str | None = None,
+        light: float = 1.0,
+        name: str = "stairs",
+    ) -> WorldBuilder:
+        """A flight of ``steps`` treads in ``rect`` climbing from ``z_bottom`` to ``z_top``.
+
+        ``up`` is the direction of ascent (``"+x"``, ``"-x"``, ``"+y"``, ``"-y"``); tread
+        ``k`` (0 first) has its top at ``z_bottom + (k + 1) * rise``. Put the landings
+        (floors at ``z_bottom`` and ``z_top``) on either side yourself.
+        """
+        if up not in ("+x", "-x", "+y", "-y"):
+            raise ConfigError(
+                f"stairs {name!r}: up: expected one of '+x', '-x', '+y', '-y', got {up!r}"
+            )
+        if not isinstance(steps, int) or steps < 1:
+            raise ConfigError(f"stairs {name!r}: steps: expected an integer >= 1, got {steps!r}")
+        if not z_top > z_bottom:
+            raise ConfigError(
+                f"stairs {name!r}: expected z_top > z_bottom, got {z_top} <= {z_bottom}"
+            )
+        x0, y0, x1, y1 = _rect(rect, "stairs rect")
+        rise = (z_top - z_bottom) / steps
+        mat = _material(material, "concrete")
+        for k in range(steps):
+            f0 = k / steps
+            if up == "+x":
+                r = (x0 + f0 * (x1 - x0), y0, x1, y1)
+            elif up == "-x":
+                r = (x0, y0, x1 - f0 * (x1 - x0), y1)
+            elif up == "+y":
+                r = (x0, y0 + f0 * (y1 - y0), x1, y1)
+            else:
+                r = (x0, y0, x1, y1 - f0 * (y1 - y0))
+            self._floors.append((r, z_bottom + (k + 1) * rise, mat, float(light), f"{name}[{k}]"))
+        return self
+
+    # walls and furniture ------------------------------------------------------
+    def wall(
+        self,
+        start: Sequence[float],
+        end: Sequence[float],
+        *,
+        thickness: float = 0.1,
+        height: float = 2.5,
+        z0: float = 0.0,
+        doorways: Sequence[tuple[float, float]] = (),
+        material: Material | str | None = None,
+        light: float = 1.0,
+        name: str = "wall",
+    ) -> WorldBuilder:
+        """A straight wall from ``start`` to ``end`` (its centre line), with doorway gaps.
+
+        ``doorways`` are ``(at, width)`` pairs: the gap's centre at distance ``at`` (m)
+        from ``start`` along the wall, and its width (m). Each gap is recorded as a
+        :class:`Doorway` segment.
+        """
+        (ax, ay), (bx, by) = _point(start, "wall start"), _point(end, "wall end")
+        L = math.hypot(bx - ax, by - ay)
+        if L <= 0:
+            raise ConfigError(f"wall {name!r}: start and end coincide at ({ax}, {ay})")
+        ux, uy = (bx - ax) / L, (by - ay) / L
+        yaw = math.atan2(uy, ux)
+        mat = _material(material, "wall_rich")
+        gaps = sorted((float(a) - float(w) / 2, float(a) + float(w) / 2) for a, w in doorways)
+        cuts: list[tuple[float, float]] = []
+        pos = 0.0
+        for g0, g1 in gaps:
+            if g0 < pos - 1e-9 or g1 > L + 1e-9 or g1 <= g0:
+                raise ConfigError(
+                    f"wall {name!r}: doorway ({(g0 + g1) / 2}, {g1 - g0}) does not fit in "
+                    f"the wall (length {L:.3f} m) or overlaps another doorway"
+                )
+            cuts.append((pos, g0))
+            self._doorways.append(
+                Doorway(
+                    ax + ux * g0, ay + uy * g0, ax + ux * g1, ay + uy * g1, name=f"{name} doorway"
+                )
+            )
+            pos = g1
+        cuts.append((pos, L))
+        for i, (s0, s1) in enumerate(cuts):
+            if s1 - s0 <= 1e-6:
+                continue
+            m = (s0 + s1) / 2
+            self._prims.append(
+                Box(
+                    ax + ux * m,
+                    ay + uy * m,
+                    s1 - s0,
+                    float(thickness),
+                    float(z0),
+                    float(z0) + float(height),
+                    yaw=yaw,
+                    material=mat,
+                    light=float(light),
+                    name=f"{name}[{i}]",
+                )
+            )
+        return self
+
+    def box(
+        self,
+        x: float,
+        y: float,
+        *,
+        size: Sequence[float],
+        z0: float = 0.0,
+        height: float,
+        yaw: float = 0.0,
+        material: Material | str | None = None,
+        light: float = 1.0,
+        kind: Kind = "obstacle",
+        name: str = "box",
+    ) -> WorldBuilder:
+        """A solid box with footprint ``size = (lx, ly)`` from ``z0`` to ``z0 + height``."""
+        lx, ly = _point(size, "box size")
+        self._prims.append(
+            Box(
+                float(x),
+                float(y),
+                lx,
+                ly,
+                float(z0),
+                float(z0) + float(height),
+                yaw=float(yaw),
+                material=_material(material, "wall_rich"),
+                light=float(light),
+                kind=kind,
+                name=name,
+            )
+        )
+        return self
+
+    def slab(
+        self,
+        x: float,
+        y: float,
+        *,
+        size: Sequence[float],
+        z: float,
+        thickness: float = 0.04,
+        yaw: float = 0.0,
+        material: Material | str | None = None,
+        light: float = 1.0,
+        name: str = "slab",
+    ) -> WorldBuilder:
+        """A horizontal slab (seat, table top) whose top is at ``z`` (m)."""
+        return self.box(
+            x,
+            y,
+            size=size,
+            z0=float(z) - float(thickness),
+            height=thickness,
+            yaw=yaw,
+            material=material,
+            light=light,
+            name=name,
+        )
+
+    def cylinder(
+        self,
+        x: float,
+        y: float,
+        *,
+        radius: float,
+        height: float,
+        z0: float = 0.0,
+        material: Material | str | None = None,
+        light: float = 1.0,
+        name: str = "cylinder",
+    ) -> WorldBuilder:
+        """A vertical cylinder (pillar, leg) from ``z0`` to ``z0 + height``."""
+        self._prims.append(
+            Cylinder(
+                float(x),
+                float(y),
+                float(radius),
+                float(z0),
+                float(z0) + float(height),
+                material=_material(material, "concrete"),
+                light=float(light),
+                name=name,
+            )
+        )
+        return self
+
+    def bush(
+        self,
+        x: float,
+        y: float,
+        *,
+        radius: float = 0.5,
+        height: float = 0.9,
+        light: float = 1.0,
+        name: str = "bush",
+    ) -> WorldBuilder:
+        """A bush: a cylinder with the bush texture."""
+        return self.cylinder(
+            x, y, radius=radius, height=height, material="bush", light=light, name=name
+        )
+
+    def table(
+        self,
+        x: float,
+        y: float,
+        *,
+        size: Sequence[float] = (1.2, 0.6),
+        height: float = 0.72,
+        yaw: float = 0.0,
+        leg_radius: float = 0.025,
+        material: Material | str | None = None,
+        light: float = 1.0,
+        name: str = "table",
+    ) -> WorldBuilder:
+        """A table: a 4 cm top at ``height`` on four legs inset 5 cm from the corners."""
+        lx, ly = _point(size, "table size")
+        self.slab(
+            x,
+            y,
+            size=(lx, ly),
+            z=height,
+            yaw=yaw,
+            material=material,
+            light=light,
+            name=f"{name} top",
+        )
+        c, s = math.cos(yaw), math.sin(yaw)
+        for i, (u, v) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
+            du, dv = u * (lx / 2 - 0.05), v * (ly / 2 - 0.05)
+            self.cylinder(
+                x + c * du - s * dv,
+                y + s * du + c * dv,
+                radius=leg_radius,
+                height=height - 0.04,
+                material=material or "wall_rich",
+                light=light,
+                name=f"{name} leg{i}",
+            )
+        return self
+
+    def chair(
+        self,
+        x: float,
+        y: float,
+        *,
+        yaw: float = 0.0,
+        size: float = 0.45,
+        seat_height: float = 0.45,
+        back_height: float = 0.85,
+        material: Material | str | None = None,
+        light: float = 1.0,
+        name: str = "chair",
+    ) -> WorldBuilder:
+        """A chair facing ``yaw``: seat slab, four legs and a backrest behind."""
+        self.slab(
+            x,
+            y,
+            size=(size, size),
+            z=seat_height,
+            yaw=yaw,
+            material=material,
+            light=light,
+            name=f"{name} seat",
+        )
+        c, s = math.cos(yaw), math.sin(yaw)
+        for i, (u, v) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
+            du, dv = u * (size / 2 - 0.03), v * (size / 2 - 0.03)
+            self.cylinder(
+                x + c * du - s * dv,
+                y + s * du + c * dv,
+                radius=0.015,
+                height=seat_height - 0.04,
+                material=material or "wall_rich",
+                light=light,
+                name=f"{name} leg{i}",
+            )
+        bu = -size / 2 + 0.02
+        self.box(
+            x + c * bu,
+            y + s * bu,
+            size=(0.04, size),
+            z0=seat_height,
+            height=back_height - seat_height,
+            yaw=yaw,
+            material=material,
+            light=light,
+            name=f"{name} back",
+        )
+        return self
+
+    # people ------------------------------------------------------------------
+    def person(self, spec: PersonSpec) -> WorldBuilder:
+        """A moving person (see :class:`PersonSpec`)."""
+        if spec.behaviour not in BEHAVIOURS:
+            raise ConfigError(
+                f"person {spec.name!r}: behaviour: expected one of {BEHAVIOURS}, "
+                f"got {spec.behaviour!r}{did_you_mean(spec.behaviour, BEHAVIOURS)}"
+            )
+        self._people.append(spec)
+        return self
+
+    def crowd(self, spec: CrowdSpec) -> WorldBuilder:
+        """``count`` people placed at random by the episode rng (see :class:`CrowdSpec`)."""
+        for b, _ in spec.mix:
+            if b not in BEHAVIOURS:
+                raise ConfigError(
+                    f"crowd: mix: unknown behaviour {b!r}{did_you_mean(b, BEHAVIOURS)}"
+                )
+        self._crowds.append(spec)
+        return self
+
+    def ring(self, spec: RingSpec) -> WorldBuilder:
+        """Children who encircle the robot holding hands (see :class:`RingSpec`)."""
+        self._rings.append(spec)
+        return self
+
+    def light(self, rect: Sequence[float], level: float) -> WorldBuilder:
+        """Multiply the light of every primitive whose footprint centre lies in ``rect``."""
+        self._lights.append((_rect(rect, "light rect"), float(level)))
+        return self
+
+    def start(self, x: float, y: float, yaw: float = 0.0) -> WorldBuilder:
+        """The robot's start pose (m, m, rad)."""
+        self._start = (float(x), float(y), float(yaw))
+        return self
+
+    def build(self) -> World:
+        """The :class:`World`; raises :class:`ConfigError` if it is inconsistent."""
+        prims: list[Primitive] = []
+        if self._floors:
+            base = min(z for _, z, _, _, _ in self._floors) - 0.2
+            for (x0, y0, x1, y1), z, mat, light, name in self._floors:
+                prims.append(
+                    Box(
+                        (x0 + x1) / 2,
+                        (y0 + y1) / 2,
+                        x1 - x0,
+                        y1 - y0,
+                        base,
+                        z,
+                        material=mat,
+                        light=light,
+                        kind="floor",
+                        name=name or "floor",
+                    )
+                )
+        prims.extend(self._prims)
+        if self._lights:
+            lit = []
+            for p in prims:
+                level = 1.0
+                for (x0, y0, x1, y1), lv in self._lights:
+                    if x0 <= p.x <= x1 and y0 <= p.y <= y1:
+                        level *= lv
+                lit.append(replace(p, light=p.light * level) if level != 1.0 else p)
+            prims = lit
+        return World(
+            primitives=tuple(prims),
+            bounds=self._bounds,
+            illuminance=self._illuminance,
+            sky=self._sky,
+            start=self._start,
+            people=tuple(self._people),
+            crowds=tuple(self._crowds),
+            rings=tuple(self._rings),
+            doorways=tuple(self._doorways),
+            name=self._name,
+        )
+
+
+def _rect(r: Sequence[float], what: str) -> Rect:
+    try:
+        x0, y0, x1, y1 = (float(v) for v in r)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what}: expected (x0, y0, x1, y1), got {r!r}") from None
+    if not (x0 < x1 and y0 < y1):
+        raise ConfigError(f"{what}: expected x0 < x1 and y0 < y1, got {tuple(r)!r}")
+    return (x0, y0, x1, y1)
+
+
+def _point(p: Sequence[float], what: str) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in p)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what}: expected a pair of numbers, got {p!r}") from None
+    return (a, b)
+
+
+# ------------------------------------------------------------------------ TOML dict
+class _TableError(ConfigError):
+    """A ConfigError that already names the file and key path."""
+
+
+class _Table:
+    """A TOML table being read: typed getters, key paths in errors, unknown-key check."""
+
+    def __init__(self, data: Any, path: str, source: str) -> None:
+        self.source = source
+        self.path = path
+        if not isinstance(data, Mapping):
+            self.fail("", f"expected a table, got {type(data).__name__}")
+        self.data: Mapping[str, Any] = data
+        self.seen: set[str] = set()
+
+    def missing(self, key: str, what: str) -> None:
+        """Fail for a required ``key``, pointing at a present key that looks like a typo of it."""
+        typo = difflib.get_close_matches(
+            key, [k for k in self.data if k not in self.seen], n=1, cutoff=0.6
+        )
+        if typo:
+            self.fail(typo[0], f"unknown key; did you mean {key!r}?")
+        self.fail(key, f"missing ({what} is required)")
+
+    def where(self, key: str) -> str:
+        p = f"{self.path}.{key}" if self.path and key else (self.path or key)
+        return f"{self.source}: {p}" if self.source else p
+
+    def fail(self, key: str, msg: str) -> None:
+        raise _TableError(f"{self.where(key)}: {msg}")
+
+    @contextmanager
+    def context(self) -> Iterator[None]:
+        """Re-raise builder errors with this table's file and key path."""
+        try:
+            yield
+        except _TableError:
+            raise
+        except ConfigError as exc:
+            raise _TableError(f"{self.where('')}: {exc}") from None
+
+    def has(self, key: str) -> bool:
+        self.seen.add(key)
+        return key in self.data
+
+    def raw(self, key: str, default: Any = None) -> Any:
+        self.seen.add(key)
+        return self.data.get(key, default)
+
+    def num(
+        self,
+        key: str,
+        default: float | None = None,
+        *,
+        positive: bool = False,
+        nonneg: bool = False,
+    ) -> float:
+        self.seen.add(key)
+        if key not in self.data:
+            if default is None:
+                self.missing(key, "a number")
+            return float(default)  # type: ignore[arg-type]
+        v = self.data[key]
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            self.fail(key, f"expected a finite number, got {v!r}")
+        if positive and v <= 0:
+            self.fail(key, f"expected a positive number, got {v!r}")
+        if nonneg and v < 0:
+            self.fail(key, f"expected a number >= 0, got {v!r}")
+        return float(v)
+
+    def integer(self, key: str, default: int | None = None, *, minimum: int = 0) -> int:
+        self.seen.add(key)
+        if key not in self.data:
+            if default is None:
+                self.missing(key, "an integer")
+            return int(default)  # type: ignore[arg-type]
+        v = self.data[key]
+        if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
+            self.fail(key, f"expected an integer >= {minimum}, got {v!r}")
+        return int(v)
+
+    def text(
+        self, key: str, default: str | None = None, *, choices: Sequence[str] | None = None
+    ) -> str:
+        self.seen.add(key)
+        if key not in self.data:
+            if default is None:
+                self.missing(key, "a string")
+            return str(default)
+        v = self.data[key]
+        if not isinstance(v, str):
+            self.fail(key, f"expected a string, got {v!r}")
+        if choices is not None and v not in choices:
+            self.fail(
+                key,
+                f"expected one of {', '.join(map(repr, choices))}, "
+                f"got {v!r}{did_you_mean(v, choices)}",
+            )
+        return str(v)
+
+    def boolean(self, key: str, default: bool) -> bool:
+        self.seen.add(key)
+        v = self.data.get(key, default)
+        if not isinstance(v, bool):
+            self.fail(key, f"expected true or false, got {v!r}")
+        return bool(v)
+
+    def vec(self, key: str, n: int, default: Sequence[float] | None = None) -> tuple[float, ...]:
+        self.seen.add(key)
+        if key not in self.data:
+            if default is None:
+                self.missing(key, f"a list of {n} numbers")
+            return tuple(float(x) for x in default)  # type: ignore[union-attr]
+        v = self.data[key]
+        if (
+            not isinstance(v, list)
+            or len(v) != n
+            or any(
+                isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x)
+                for x in v
+            )
+        ):
+            self.fail(key, f"expected a list of {n} finite numbers, got {v!r}")
+        return tuple(float(x) for x in v)
+
+    def rect(self, key: str, default: Rect | None = None) -> Rect:
+        r = self.vec(key, 4, default)
+        if not (r[0] < r[2] and r[1] < r[3]):
+            self.fail(key, f"expected [x0, y0, x1, y1] with x0 < x1 and y0 < y1, got {list(r)!r}")
+        return (r[0], r[1], r[2], r[3])
+
+    def tables(self, key: str) -> list[_Table]:
+        self.seen.add(key)
+        v = self.data.get(key, [])
+        if not isinstance(v, list):
+            self.fail(key, f"expected an array of tables ([[{key}]]), got {type(v).__name__}")
+        return [
+            _Table(item, f"{self.path}.{key}[{i}]" if self.path else f"{key}[{i}]", self.source)
+            for i, item in enumerate(v)
+        ]
+
+    def material(self, key: str, default: str) -> Material:
+        self.seen.add(key)
+        v = self.data.get(key, default)
+        if isinstance(v, str):
+            if v not in TEXTURES:
+                self.fail(key, f"unknown texture {v!r}{did_you_mean(v, TEXTURES)}")
+            return Material(v)
+        t = _Table(v, f"{self.path}.{key}", self.source)
+        m = Material(
+            texture=t.text("texture", default, choices=TEXTURES),
+            albedo=t.num("albedo", 0.5, positive=True),
+            contrast=t.num("contrast", 1.0, nonneg=True),
+            scale=t.num("scale", 1.0, positive=True),
+        )
+        t.done()
+        if m.albedo > 1:
+            t.fail("albedo", f"expected a reflectance in (0, 1], got {m.albedo}")
+        return m
+
+    def done(self) -> None:
+        for k in self.data:
+            if k not in self.seen:
+                self.fail(k, f"unknown key{did_you_mean(k, sorted(self.seen))}")
+
+
+_OBSTACLE_TYPES = ("box", "slab", "cylinder", "bush", "table", "chair")
+
+
+def world_from_dict(data: Mapping[str, Any], *, source: str = "", path: str = "world") -> World:
+    """Build a :class:`World` from a parsed TOML table.
+
+    Parameters
+    ----------
+    data : mapping
+        The world table. Keys: ``bounds`` ``[x0, y0, x1, y1]``, ``illuminance``, ``sky``,
+        ``start`` ``[x, y, yaw_deg]``, and arrays of tables ``floors``, ``stairs``,
+        ``walls``, ``obstacles``, ``people``, ``crowds``, ``rings``, ``lights`` (see the
+        README section "Simulator" for each item's keys).
+    source : str
+        The file name, for error messages.
+    path : str
+        The table's key path, for error messages.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``source``, the key path (e.g. ``world.obstacles[3].radius``) and, for an
+        unknown key, the closest known key.
+    """
+    t = _Table(data, path, source)
+    sx, sy, syaw = t.vec("start", 3, (0.0, 0.0, 0.0))
+    b = WorldBuilder(
+        bounds=t.rect("bounds"),
+        illuminance=t.num("illuminance", 1.0, positive=True),
+        sky=t.num("sky", 0.6, nonneg=True),
+        start=(sx, sy, math.radians(syaw)),
+        name=t.text("name", ""),
+    )
+    for f in t.tables("floors"):
+        b.floor(
+            f.rect("rect"),
+            z=f.num("z", 0.0),
+            material=f.material("material", "carpet"),
+            light=f.num("light", 1.0, nonneg=True),
+            name=f.text("name", ""),
+        )
+        f.done()
+    for s in t.tables("stairs"):
+        with s.context():
+            b.stairs(
+                s.rect("rect"),
+                z_bottom=s.num("z_bottom"),
+                z_top=s.num("z_top"),
+                steps=s.integer("steps", minimum=1),
+                up=s.text("up", "+x", choices=("+x", "-x", "+y", "-y")),
+                material=s.material("material", "concrete"),
+                light=s.num("light", 1.0, nonneg=True),
+                name=s.text("name", "stairs"),
+            )
+        s.done()
+    for w in t.tables("walls"):
+        doors = []
+        for d in w.tables("doorways"):
+            doors.append((d.num("at", nonneg=True), d.num("width", positive=True)))
+            d.done()
+        with w.context():
+            b.wall(
+                w.vec("from", 2),
+                w.vec("to", 2),
+                thickness=w.num("thickness", 0.1, positive=True),
+                height=w.num("height", 2.5, positive=True),
+                z0=w.num("z0", 0.0),
+                doorways=doors,
+                material=w.material("material", "wall_rich"),
+                light=w.num("light", 1.0, nonneg=True),
+                name=w.text("name", w.path),
+            )
+        w.done()
+    for o in t.tables("obstacles"):
+        kind = o.text("type", choices=_OBSTACLE_TYPES)
+        if not o.boolean("enabled", True):
+            o.seen.update(o.data.keys())
+            continue
+        name = o.text("name", o.path)
+        light = o.num("light", 1.0, nonneg=True)
+        x, y = o.num("x"), o.num("y")
+        yaw = math.radians(o.num("yaw_deg", 0.0))
+        if kind == "box":
+            b.box(
+                x,
+                y,
+                size=o.vec("size", 2),
+                z0=o.num("z0", 0.0),
+                height=o.num("height", positive=True),
+                yaw=yaw,
+                material=o.material("material", "wall_rich"),
+                light=light,
+                name=name,
+            )
+        elif kind == "slab":
+            b.slab(
+                x,
+                y,
+                size=o.vec("size", 2),
+                z=o.num("z", positive=True),
+                thickness=o.num("thickness", 0.04, positive=True),
+                yaw=yaw,
+                material=o.material("material", "wall_rich"),
+                light=light,
+                name=name,
+            )
+        elif kind == "cylinder":
+            b.cylinder(
+                x,
+                y,
+                radius=o.num("radius", positive=True),
+                height=o.num("height", positive=True),
+                z0=o.num("z0", 0.0),
+                material=o.material("material", "concrete"),
+                light=light,
+                name=name,
+            )
+        elif kind == "bush":
+            b.bush(
+                x,
+                y,
+                radius=o.num("radius", 0.5, positive=True),
+                height=o.num("height", 0.9, positive=True),
+                light=light,
+                name=name,
+            )
+        elif kind == "table":
+            b.table(
+                x,
+                y,
+                size=o.vec("size", 2, (1.2, 0.6)),
+                height=o.num("height", 0.72, positive=True),
+                yaw=yaw,
+                leg_radius=o.num("leg_radius", 0.025, positive=True),
+                material=o.material("material", "wall_rich"),
+                light=light,
+                name=name,
+            )
+        else:
+            b.chair(
+                x,
+                y,
+                yaw=yaw,
+                size=o.num("size", 0.45, positive=True),
+                seat_height=o.num("seat_height", 0.45, positive=True),
+                back_height=o.num("back_height", 0.85, positive=True),
+                material=o.material("material", "wall_rich"),
+                light=light,
+                name=name,
+            )
+        o.done()
+    for p in t.tables("people"):
+        area = p.rect("area") if p.has("area") else None
+        goal = p.vec("goal", 2) if p.has("goal") else None
+        b.person(
+            PersonSpec(
+                x=p.num("x"),
+                y=p.num("y"),
+                behaviour=p.text("behaviour", "random_walk", choices=BEHAVIOURS),
+                speed_m_s=p.num("speed", 0.8, nonneg=True),
+                radius_m=p.num("radius", 0.22, positive=True),
+                height_m=p.num("height", 1.7, positive=True),
+                area=area,
+                goal=(goal[0], goal[1]) if goal else None,
+                stop_gap_m=p.num("stop_gap", 0.3, nonneg=True),
+                pause_s=p.num("pause", 2.0, nonneg=True),
+                start_s=p.num("start", 0.0, nonneg=True),
+                material=p.material("material", "cloth"),
+                name=p.text("name", p.path),
+            )
+        )
+        p.done()
+    for c in t.tables("crowds"):
+        mix_t = _Table(c.raw("mix", {"random_walk": 1.0}), f"{c.path}.mix", source)
+        mix = []
+        for k in mix_t.data:
+            if k not in BEHAVIOURS:
+                mix_t.fail(k, f"unknown behaviour{did_you_mean(k, BEHAVIOURS)}")
+            mix.append((k, mix_t.num(k, nonneg=True)))
+        if not mix or sum(w for _, w in mix) <= 0:
+            mix_t.fail("", "expected positive weights for at least one behaviour")
+        goal = c.vec("goal", 2) if c.has("goal") else None
+        lo, hi = c.vec("speed", 2, (0.5, 1.1))
+        if not 0 <= lo <= hi:
+            c.fail("speed", f"expected [min, max] with 0 <= min <= max, got {[lo, hi]!r}")
+        b.crowd(
+            CrowdSpec(
+                count=c.integer("count", minimum=0),
+                area=c.rect("area"),
+                mix=tuple(mix),
+                speed_m_s=(lo, hi),
+                goal=(goal[0], goal[1]) if goal else None,
+                start_s=c.num("start", 0.0, nonneg=True),
+            )
+        )
+        c.done()
+    for r in t.tables("rings"):
+        spec = RingSpec(
+            children=r.integer("children", 8, minimum=3),
+            radius_m=r.num("radius", 1.0, positive=True),
+            child_radius_m=r.num("child_radius", 0.15, positive=True),
+            height_m=r.num("height", 1.15, positive=True),
+            hand_height_m=r.num("hand_height", 0.7, positive=True),
+            angular_speed_rad_s=r.num("angular_speed", 0.25),
+            follow_m_s=r.num("follow_speed", 0.1, nonneg=True),
+            approach_m=r.num("approach", 1.5, nonneg=True),
+            start_s=r.num("start", 0.0, nonneg=True),
+            material=r.material("material", "cloth"),
+        )
+        chord = 2 * spec.radius_m * math.sin(math.pi / spec.children)
+        if chord <= 2 * spec.child_radius_m:
+            r.fail(
+                "radius",
+                f"children (radius {spec.child_radius_m} m) overlap on a ring of "
+                f"radius {spec.radius_m} m",
+            )
+        b.ring(spec)
+        r.done()
+    for lt in t.tables("lights"):
+        b.light(lt.rect("rect"), lt.num("level", nonneg=True))
+        lt.done()
+    t.done()
+    with t.context():
+        return b.build()
+    raise AssertionError("unreachable")  # pragma: no cover

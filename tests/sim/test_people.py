@@ -1,0 +1,101 @@
+"""People: behaviours, the keep-gap rule, rings, seeding."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from focusnav.sim.people import KEEP_GAP_M, Crowd
+from focusnav.sim.world import CrowdSpec, PersonSpec, RingSpec, WorldBuilder
+
+R = 0.2413
+
+
+def _world(**people):
+    b = WorldBuilder(bounds=(-10, -10, 10, 10)).floor((-10, -10, 10, 10))
+    for p in people.get("people", []):
+        b.person(p)
+    for c in people.get("crowds", []):
+        b.crowd(c)
+    for r in people.get("rings", []):
+        b.ring(r)
+    return b.build()
+
+
+def _run(crowd, seconds, robot=(0.0, 0.0, 0.0), dt=0.05):
+    t = 0.0
+    for _ in range(int(seconds / dt)):
+        t += dt
+        crowd.step(t, dt, *robot, R)
+
+
+def test_crowd_placement_and_walks_depend_only_on_the_seed() -> None:
+    w = _world(
+        crowds=[
+            CrowdSpec(count=12, area=(-8, -8, 8, 8), mix=(("random_walk", 1.0), ("approach", 1.0)))
+        ]
+    )
+    pos = []
+    for seed in (3, 3, 4):
+        c = Crowd(w, rng=np.random.default_rng(seed))
+        _run(c, 5.0)
+        pos.append([(p.x, p.y) for p in c.people])
+    assert pos[0] == pos[1]
+    assert pos[0] != pos[2]
+
+
+def test_approacher_stops_short_of_the_robot() -> None:
+    w = _world(
+        people=[
+            PersonSpec(
+                x=5.0, y=0.0, behaviour="approach", speed_m_s=1.0, stop_gap_m=0.3, pause_s=3.0
+            )
+        ]
+    )
+    c = Crowd(w, rng=np.random.default_rng(0))
+    _run(c, 6.0)
+    p = c.people[0]
+    gap = math.hypot(p.x, p.y) - R - p.spec.radius_m
+    assert 0.25 < gap < 0.36
+
+
+def test_nobody_walks_into_the_robot() -> None:
+    w = _world(
+        crowds=[CrowdSpec(count=20, area=(-2, -2, 2, 2), mix=(("random_walk", 1.0), ("herd", 1.0)))]
+    )
+    c = Crowd(w, rng=np.random.default_rng(1))
+    t = 0.0
+    for _ in range(400):
+        t += 0.05
+        c.step(t, 0.05, 0.0, 0.0, 0.0, R)
+        for prim in c.primitives():
+            assert prim.distance_xy(0.0, 0.0) - R >= KEEP_GAP_M - 1e-9
+
+
+def test_herder_walks_alongside_on_the_side_away_from_the_goal() -> None:
+    # goal to the robot's left (+y): the herder stands on its right (-y), ahead
+    w = _world(people=[PersonSpec(x=0.0, y=-3.0, behaviour="herd", speed_m_s=1.0, goal=(0.0, 8.0))])
+    c = Crowd(w, rng=np.random.default_rng(0))
+    _run(c, 8.0)
+    p = c.people[0]
+    assert p.x == pytest.approx(0.9, abs=0.05) and p.y == pytest.approx(-0.5, abs=0.05)
+
+
+def test_ring_closes_around_the_robot_and_holds_hands() -> None:
+    w = _world(rings=[RingSpec(children=8, radius_m=1.0, approach_m=1.5)])
+    c = Crowd(w, rng=np.random.default_rng(0))
+    _run(c, 6.0, robot=(0.5, 0.0, 0.0))
+    prims = c.primitives()
+    kids = [p for p in prims if p.name.startswith("child")]
+    hands = [p for p in prims if p.name.startswith("hands")]
+    assert len(kids) == 8 and len(hands) == 8
+    ring = c.rings[0]
+    assert ring.radius == pytest.approx(1.0)
+    for k in kids:
+        assert math.hypot(k.x - ring.cx, k.y - ring.cy) == pytest.approx(1.0)
+    # every direction out of the ring is closed at hand height (no gap wider than the robot)
+    for a in np.linspace(0, 2 * math.pi, 72, endpoint=False):
+        x, y = ring.cx + 1.0 * math.cos(a), ring.cy + 1.0 * math.sin(a)
+        assert min(p.distance_xy(x, y) for p in prims) < R
