@@ -21,6 +21,7 @@ PROG = "focusnav"
 # Sub-command modules, in the order ``focusnav --help`` lists them.
 _COMMANDS: list[str] = [
     "sweep",
+    "barn",
 ]
 
 

@@ -188,18 +188,18 @@ class GoalSeekingController:
             s.mode = "escape-turn"
             s.escapes += 1
             s.escape_sign = 1.0 if self.rng.random() < 0.5 else -1.0
-            s.mode_until = now + float(self.rng.uniform(*self.escape_turn_s))
+            s.mode_until = now + float(self.rng.uniform(*self.escape_turn_s)) - self.dt / 2
         if s.mode == "escape-turn":
             if now < s.mode_until:
                 return Command(0.0, s.escape_sign * _OMEGA_MAX, "escape-turn")
-            s.mode, s.mode_until = "escape-go", now + self.escape_go_s
+            s.mode, s.mode_until = "escape-go", now + self.escape_go_s - self.dt / 2
         if s.mode == "escape-go":
             if now < s.mode_until:
                 return base if base.reason == "avoid" else Command(base.v, base.omega, "escape-go")
             s.mode = "seek"
             s.best_dist, s.best_time = dist, now  # a fresh window after an escape
         if base.reason == "avoid":
-            s.mode, s.mode_until = "commit", now + self.commit_s
+            s.mode, s.mode_until = "commit", now + self.dt / 2 + self.commit_s
             return base
         if s.mode == "commit":
             if now < s.mode_until:

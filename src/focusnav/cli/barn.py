@@ -1,0 +1,206 @@
+"""``focusnav barn``: the BARN benchmark with the goal-seeking controller.
+
+Examples::
+
+    focusnav barn --dataset ../shared/data/barn --worlds 0-9 --sensor ideal --json
+    focusnav barn --dataset DIR --sensor dff --resolution 320x240 --out barn-report
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+from focusnav._util import ConfigError, InputError
+
+__all__ = ["register", "run"]
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "barn",
+        help="run the BARN navigation benchmark (goal-seeking mode)",
+        description=(
+            "Run the BARN protocol (start (-2.25, 3) facing +y, goal 10 m ahead, success "
+            "within 1 m without collision inside the time limit) in each world with the "
+            "goal-seeking controller on the chosen sensor, and score it."
+        ),
+    )
+    p.add_argument(
+        "--dataset",
+        required=True,
+        metavar="DIR",
+        help="BARN directory with grid_files/ and path_files/",
+    )
+    p.add_argument(
+        "--worlds",
+        default=None,
+        metavar="SPEC",
+        help="indices like 0-299 or 0,3,7 (default: every world in DIR)",
+    )
+    p.add_argument(
+        "--sensor",
+        default="dff",
+        metavar="dff|ideal|sonar",
+        help="what the controller reads (default dff)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="base seed (world i uses seed + i)")
+    p.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        metavar="S",
+        help="seconds per world (default: 100 s scaled by 2 m/s / our top speed)",
+    )
+    p.add_argument(
+        "--resolution",
+        default=None,
+        metavar="WxH",
+        help="camera resolution for dff (default: the rig's 640x480)",
+    )
+    p.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="write results.json and a top-down plot of every run here",
+    )
+    p.set_defaults(func=run)
+
+
+def _rig(resolution: str | None) -> Any:
+    from focusnav.rig import Rig
+
+    if resolution is None:
+        return Rig()
+    m = re.fullmatch(r"(\d+)x(\d+)", resolution.strip())
+    if not m:
+        raise InputError(f"--resolution: expected WxH like 320x240, got {resolution!r}")
+    try:
+        return Rig(width_px=int(m.group(1)), height_px=int(m.group(2)))
+    except ValueError as exc:
+        raise ConfigError(f"--resolution: {exc}") from None
+
+
+def _plot(result: dict[str, Any], world: Any, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from focusnav.sim import barn
+
+    fig, ax = plt.subplots(figsize=(4, 6))
+    obs = world.obstacle_centres()
+    for x, y in obs:
+        ax.add_patch(plt.Circle((x, y), barn.CYLINDER_RADIUS_M, color="0.3"))
+    ref = world.path_world()
+    ax.plot(ref[:, 0], ref[:, 1], ":", color="tab:green", label="reference path")
+    tr = result.get("trajectory") or []
+    if tr:
+        ax.plot([p[1] for p in tr], [p[2] for p in tr], "-", color="tab:blue", label="robot")
+        ax.add_patch(plt.Circle((tr[-1][1], tr[-1][2]), 0.2413, fill=False, color="tab:red"))
+    ax.plot(*barn.START[:2], "g^")
+    ax.add_patch(plt.Circle(barn.GOAL, barn.SUCCESS_RADIUS_M, fill=False, color="tab:green"))
+    ax.set_aspect("equal")
+    ax.set_xlim(-6.0, 1.5)
+    ax.set_ylim(1.5, 14.5)
+    ax.set_title(
+        f"BARN {result['world']}: {result['sensor']} {result['status']} {result['time_s']:.0f} s",
+        fontsize=9,
+    )
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from focusnav.sim import barn
+    from focusnav.sim.robot import Nomad150
+    from focusnav.sim.sensors import SENSORS, make_sensor
+
+    if args.sensor not in SENSORS:
+        make_sensor(args.sensor)  # raises with a did-you-mean
+    root = Path(args.dataset)
+    indices = barn.available_worlds(root) if args.worlds is None else barn.parse_worlds(args.worlds)
+    if not indices:
+        raise InputError(f"--dataset: no worlds found in {str(root)!r}")
+    worlds = [barn.load_world(root, i) for i in indices]  # fail early on a missing file
+    if args.time_limit is not None and not (math.isfinite(args.time_limit) and args.time_limit > 0):
+        raise InputError(
+            f"--time-limit: expected a positive number of seconds, got {args.time_limit}"
+        )
+    rig = _rig(args.resolution)
+    robot = Nomad150()
+    limit = barn.time_limit_s(robot.max_speed_m_s) if args.time_limit is None else args.time_limit
+    out_dir = Path(args.out) if args.out else None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    cycles = math.ceil(limit / robot.cycle_s - 1e-9)
+    with tqdm(
+        total=len(worlds) * cycles,
+        unit="cycle",
+        file=sys.stderr,
+        leave=False,
+        disable=None,
+        desc=f"barn {args.sensor}",
+    ) as bar:
+        for w in worlds:
+            done = bar.n
+            r = barn.run_world(
+                w,
+                sensor=args.sensor,
+                seed=args.seed + w.index,
+                rig=rig,
+                robot=robot,
+                time_limit=limit,
+                record=out_dir is not None,
+                on_step=lambda: bar.update(1),
+            )
+            bar.update(done + cycles - bar.n)  # a run that ended early skips its remainder
+            bar.set_postfix_str(f"world {w.index}: {r['status']}")
+            if out_dir is not None:
+                _plot(r, w, out_dir / f"world_{w.index}.png")
+                r.pop("trajectory", None)
+            rows.append(r)
+    result = barn.summary(rows)
+    result.update(
+        {
+            "sensor": args.sensor,
+            "seed": args.seed,
+            "time_limit_s": limit,
+            "resolution": [rig.width_px, rig.height_px],
+            "worlds": rows,
+        }
+    )
+    if out_dir is not None:
+        (out_dir / "results.json").write_text(json.dumps(result, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(
+        f"{'world':>5} {'status':>9} {'time_s':>8} {'score':>6} {'score_norm':>10} {'escapes':>7}"
+    )
+    for r in rows:
+        print(
+            f"{r['world']:>5} {r['status']:>9} {r['time_s']:>8.1f} {r['score']:>6.3f} "
+            f"{r['score_normalised']:>10.3f} {r['escapes']:>7}"
+        )
+    print(
+        f"sensor {args.sensor}: {len(rows)} worlds, success {result['success_rate']:.0%}, "
+        f"collision {result['collision_rate']:.0%}, timeout {result['timeout_rate']:.0%}, "
+        f"fall {result['fall_rate']:.0%}; mean score {result['mean_score']:.3f} "
+        f"(time-normalised {result['mean_score_normalised']:.3f}); limit {limit:.0f} s"
+    )
+    if out_dir is not None:
+        print(f"report: {out_dir / 'results.json'}")
+    return 0

@@ -1,0 +1,212 @@
+"""BARN: loader, coordinate convention against the path files, world, score, protocol."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from focusnav import InputError
+from focusnav.cli import main
+from focusnav.sim import barn
+from focusnav.sim.robot import Nomad150, body_overlaps
+
+DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "barn"
+needs_data = pytest.mark.skipif(not (DATA / "grid_files").is_dir(), reason="BARN data absent")
+
+
+@pytest.fixture(scope="module")
+def worlds() -> list[barn.BarnWorld]:
+    if not (DATA / "grid_files").is_dir():
+        pytest.skip("BARN data absent")
+    return [barn.load_world(DATA, i) for i in barn.available_worlds(DATA)]
+
+
+# ------------------------------------------------------------ pure functions
+def test_score_formula_by_hand() -> None:
+    # OT = 5 s: AT 7 s clips to 10 s -> 0.5; AT 20 s -> 0.25; AT 60 s clips to 40 -> 0.125.
+    assert barn.challenge_score(True, 7.0, 5.0) == pytest.approx(0.5)
+    assert barn.challenge_score(True, 20.0, 5.0) == pytest.approx(0.25)
+    assert barn.challenge_score(True, 60.0, 5.0) == pytest.approx(0.125)
+    assert barn.challenge_score(False, 20.0, 5.0) == 0.0
+    with pytest.raises(InputError, match="optimal_time_s"):
+        barn.challenge_score(True, 1.0, 0.0)
+
+
+def test_time_limit_scaling() -> None:
+    assert barn.time_limit_s(2.0) == pytest.approx(100.0)
+    assert barn.time_limit_s(0.3048) == pytest.approx(100.0 * 2.0 / 0.3048)
+
+
+def test_cell_mapping_is_the_challenges() -> None:
+    # BARN's path_coord_to_gazebo_coord: x = 0.15 r - 0.075 - 4.5, y = 0.15 c + 0.075 + 5.
+    x, y = barn.cell_to_world(0, 0)
+    assert (float(x), float(y)) == pytest.approx((-4.575, 5.075))
+    x, y = barn.cell_to_world(29, 29)
+    assert (float(x), float(y)) == pytest.approx((-0.225, 9.425))
+    r, c = barn.world_to_cell(*barn.cell_to_world(np.arange(30), np.arange(30)[::-1]))
+    assert r.tolist() == list(range(30)) and c.tolist() == list(range(29, -1, -1))
+
+
+def test_path_length_by_hand() -> None:
+    # A straight path along row 15 (the start's x is row 15.5, 0.075 m to the side).
+    row = (-2.25 - -4.575) / 0.15
+    path = np.array([[15, c] for c in range(30)])
+    xy = np.stack(barn.cell_to_world(path[:, 0], path[:, 1]), axis=1)
+    dx = -4.575 + 15 * 0.15 - -2.25  # -0.075 lateral offset of row 15
+    expected = math.hypot(dx, 5.075 - 3.0) + 29 * 0.15 + math.hypot(dx, 13.0 - 9.425)
+    assert row == pytest.approx(15.5)
+    assert barn.path_length_m(xy) == pytest.approx(expected)
+
+
+def test_parse_worlds() -> None:
+    assert barn.parse_worlds("0-3") == [0, 1, 2, 3]
+    assert barn.parse_worlds("7,0,3,3") == [0, 3, 7]
+    assert barn.parse_worlds("0-2, 10") == [0, 1, 2, 10]
+    for bad in ("", "a", "3-1", "1,,2", "-1"):
+        with pytest.raises(InputError, match="--worlds"):
+            barn.parse_worlds(bad)
+
+
+def test_loader_errors(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="no such directory"):
+        barn.load_world(tmp_path / "nope", 0)
+    (tmp_path / "grid_files").mkdir()
+    (tmp_path / "path_files").mkdir()
+    with pytest.raises(InputError, match=r"grid_0\.npy"):
+        barn.load_world(tmp_path, 0)
+    np.save(tmp_path / "grid_files" / "grid_0.npy", np.zeros((30, 29), dtype=np.int64))
+    with pytest.raises(InputError, match="30x30"):
+        barn.load_world(tmp_path, 0)
+    np.save(tmp_path / "grid_files" / "grid_0.npy", np.full((30, 30), 2, dtype=np.int64))
+    with pytest.raises(InputError, match="only 0 and 1"):
+        barn.load_world(tmp_path, 0)
+    np.save(tmp_path / "grid_files" / "grid_0.npy", np.zeros((30, 30), dtype=np.int64))
+    np.save(tmp_path / "path_files" / "path_0.npy", np.array([[0, 40]]))
+    with pytest.raises(InputError, match="outside"):
+        barn.load_world(tmp_path, 0)
+    np.save(tmp_path / "path_files" / "path_0.npy", np.array([[15, 0], [15, 1]]))
+    w = barn.load_world(tmp_path, 0)
+    assert w.metrics is None and w.trial_times_s is None
+    assert barn.available_worlds(tmp_path) == [0]
+
+
+# ------------------------------------------------------------ against the data
+@needs_data
+def test_fifty_worlds_present() -> None:
+    assert barn.available_worlds(DATA) == list(range(50))
+
+
+def test_walls_are_rows_0_and_29(worlds: list[barn.BarnWorld]) -> None:
+    for w in worlds:
+        assert w.grid[0].all() and w.grid[29].all(), w.index
+
+
+def test_paths_follow_the_convention(worlds: list[barn.BarnWorld]) -> None:
+    sx, sy, _ = barn.START
+    gx, gy = barn.GOAL
+    for w in worlds:
+        p = w.path
+        # Every path cell is free; steps are 8-neighbour moves (or repeats).
+        assert (w.grid[p[:, 0], p[:, 1]] == 0).all(), w.index
+        assert (np.abs(np.diff(p, axis=0)) <= 1).all(), w.index
+        # The path crosses the field along the columns (the direction of travel, +y) ...
+        assert p[0, 1] == 0 and p[-1, 1] == 29, w.index
+        xy = w.path_world()
+        # ... so it begins just past the start and ends just before the goal, between walls.
+        assert sy < xy[0, 1] < xy[-1, 1] < gy
+        x_wall0, _ = barn.cell_to_world(0, 0)
+        x_wall29, _ = barn.cell_to_world(29, 0)
+        assert x_wall0 < sx < x_wall29 and x_wall0 < xy[:, 0].min() and xy[:, 0].max() < x_wall29
+        # The start and goal lie in free space outside the field (nothing within 1 m).
+        obs = w.obstacle_centres()
+        for px, py in ((sx, sy), (gx, gy)):
+            assert np.hypot(obs[:, 0] - px, obs[:, 1] - py).min() > 1.0
+        # BARN's reference traversal times are consistent with the path length (< 2 m/s).
+        assert w.trial_times_s is not None and (w.trial_times_s > w.optimal_time_s).all()
+
+
+def test_path_transposed_would_cross_obstacles(worlds: list[barn.BarnWorld]) -> None:
+    # The (row, col) order matters: read as (col, row), paths run through obstacles.
+    crossings = sum(int(w.grid[w.path[:, 1], w.path[:, 0]].sum()) for w in worlds)
+    assert crossings > 0
+
+
+def test_world_build(worlds: list[barn.BarnWorld]) -> None:
+    w = worlds[0]
+    world = barn.build_world(w)
+    cyl = [p for p in world.primitives if p.kind != "floor"]
+    assert len(cyl) == int(w.grid.sum())
+    assert all(p.radius == 0.075 and p.z1 - p.z0 == 1.0 for p in cyl)  # type: ignore[union-attr]
+    assert all(p.material.texture != "paint" for p in world.primitives)  # textured
+    r, c = np.nonzero(w.grid)
+    x, y = barn.cell_to_world(r[0], c[0])
+    assert (cyl[0].x, cyl[0].y) == pytest.approx((float(x), float(y)))
+    assert world.start == barn.START
+    assert world.floor_height(*barn.GOAL) == 0.0
+    robot = Nomad150()
+    assert not any(
+        body_overlaps(p, barn.START[0], barn.START[1], 0.0, robot) for p in world.primitives
+    )
+
+
+def test_path_length_of_world_0(worlds: list[barn.BarnWorld]) -> None:
+    w = worlds[0]
+    pts = [(-2.25, 3.0)]
+    pts += [(r * 0.15 - 4.575, c * 0.15 + 5.075) for r, c in w.path.tolist()]
+    pts += [(-2.25, 13.0)]
+    by_hand = sum(math.dist(a, b) for a, b in itertools.pairwise(pts))
+    assert w.path_length_m == pytest.approx(by_hand)
+    assert w.optimal_time_s == pytest.approx(by_hand / 2.0)
+
+
+# ------------------------------------------------------------ protocol runs (CI-sized)
+def test_run_world_short_and_deterministic(worlds: list[barn.BarnWorld]) -> None:
+    w = worlds[0]
+    a = barn.run_world(w, sensor="ideal", seed=3, time_limit=15.0, record=True)
+    b = barn.run_world(w, sensor="ideal", seed=3, time_limit=15.0, record=True)
+    assert a == b
+    assert a["status"] in ("timeout", "collision")
+    assert a["time_s"] <= 15.0 and a["time_limit_s"] == 15.0
+    assert a["distance_m"] > 1.0  # it drove towards the field
+    ys = [p[2] for p in a["trajectory"]]
+    assert ys[-1] > ys[0] + 1.0  # ... along +y
+    assert a["score"] == 0.0
+
+
+def test_cli_barn_json(capsys: pytest.CaptureFixture[str], worlds: list[barn.BarnWorld]) -> None:
+    rc = main(
+        [
+            "barn",
+            "--dataset",
+            str(DATA),
+            "--worlds",
+            "0,1",
+            "--sensor",
+            "sonar",
+            "--time-limit",
+            "8",
+            "--json",
+        ]
+    )
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    for key in ("success_rate", "collision_rate", "timeout_rate", "mean_score", "worlds"):
+        assert key in out
+    assert [r["world"] for r in out["worlds"]] == [0, 1]
+    assert out["success_rate"] + out["collision_rate"] + out["timeout_rate"] + out[
+        "fall_rate"
+    ] == pytest.approx(1.0)
+
+
+def test_cli_barn_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    assert main(["barn", "--dataset", str(tmp_path / "none")]) == 2
+    assert "no grid_files" in capsys.readouterr().err
+    if (DATA / "grid_files").is_dir():
+        assert main(["barn", "--dataset", str(DATA), "--worlds", "400"]) == 2
+        assert "grid_400" in capsys.readouterr().err
+        assert main(["barn", "--dataset", str(DATA), "--sensor", "lidar"]) == 2
