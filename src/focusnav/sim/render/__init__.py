@@ -1,0 +1,26 @@
+"""Rendering of defocused camera images (DESIGN §5).
+
+Public names: :class:`Renderer`, :class:`RenderResult`, :func:`reference_render`
+(thin-lens aperture-sampled ray tracing, slow, for validation), and the defocus building
+blocks :func:`disc_kernel`, :func:`defocus`, :func:`defocus_reference_layered`,
+:class:`DefocusOptics`.
+"""
+
+from focusnav.sim.render._defocus import (
+    DefocusOptics,
+    defocus,
+    defocus_reference_layered,
+    disc_kernel,
+    plan_layers,
+)
+from focusnav.sim.render._renderer import Renderer, RenderResult
+
+__all__ = [
+    "DefocusOptics",
+    "RenderResult",
+    "Renderer",
+    "defocus",
+    "defocus_reference_layered",
+    "disc_kernel",
+    "plan_layers",
+]

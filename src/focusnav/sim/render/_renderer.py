@@ -1,0 +1,330 @@
+"""The fast renderer: ray cast each camera, defocus by layers, expose on the sensor."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from focusnav._util import ConfigError, did_you_mean
+from focusnav.rig import Rig
+from focusnav.sim.primitives import Scene
+from focusnav.sim.render import _defocus, _raycast
+from focusnav.sim.render._camera import Camera, PackedScene, cameras, pack_scene
+from focusnav.sim.sensor import SensorModel
+
+__all__ = ["RenderResult", "Renderer"]
+
+_DEFOCUS = {"fast": _defocus.defocus, "reference_layered": _defocus.defocus_reference_layered}
+_BACKENDS = ("auto", "c", "numpy")
+
+
+@dataclass(frozen=True)
+class RenderResult:
+    """One synchronised frame of every camera, nearest focus first.
+
+    Attributes
+    ----------
+    images : (n, H, W) ndarray of uint8
+        What the cameras deliver (defocused, noisy, quantised). Row 0 is the top.
+    depth : (n, H, W) ndarray of float32, m
+        Axial depth of each pixel before defocus (``inf`` for sky).
+    radiance : (n, H, W) ndarray of float32
+        All-in-focus scene radiance (unit light and a 0.5 albedo give ~0.5).
+    blurred : (n, H, W) ndarray of float32
+        Defocused radiance, before the sensor model.
+    """
+
+    images: NDArray[np.uint8]
+    depth: NDArray[np.float32]
+    radiance: NDArray[np.float32]
+    blurred: NDArray[np.float32]
+
+
+def _check_pose(pose: Any) -> tuple[float, float, float]:
+    try:
+        x, y, yaw = (float(v) for v in pose)
+    except (TypeError, ValueError):
+        raise ConfigError(f"pose: expected (x, y, yaw) numbers, got {pose!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, yaw)):
+        raise ConfigError(f"pose: expected finite (x, y, yaw), got {pose!r}")
+    return x, y, yaw
+
+
+class Renderer:
+    """Renders a rig's synchronised, defocused, noisy camera images of a scene.
+
+    Each camera ray-casts the scene from its own pose (the rig's small vergence and focus
+    breathing included), giving all-in-focus radiance and axial depth; the layered
+    thin-lens defocus of DESIGN §5 blurs it; the :class:`~focusnav.sim.sensor.SensorModel`
+    turns it into 8-bit images.
+
+    Parameters
+    ----------
+    rig : focusnav.Rig
+    sensor : SensorModel
+    step_px : float, px, default 1.0
+        Largest blur difference between adjacent depth layers.
+    base_sigma_px : float, px, default 0.5
+        Gaussian for lens, pixel and analog bandwidth, applied after defocus.
+    fill : bool, default True
+        Disocclusion fill of hidden background before blurring.
+    margin_px : int, default 12
+        Extra pixels ray-cast around the frame so that blur near the image border pulls
+        in real scene content; beyond the margin the image is mirrored.
+    defocus : {"fast", "reference_layered"}
+        ``"reference_layered"`` filters every layer over the whole frame (the
+        straightforward version, the benchmark's reference); same result, slower.
+    backend : {"auto", "c", "numpy"}
+        Ray casting and texturing in the C kernel (``"auto"`` uses it when built) or NumPy.
+    """
+
+    def __init__(
+        self,
+        rig: Rig,
+        *,
+        sensor: SensorModel | None = None,
+        step_px: float = 1.0,
+        base_sigma_px: float = 0.5,
+        fill: bool = True,
+        margin_px: int = 12,
+        defocus: str = "fast",
+        backend: str = "auto",
+    ) -> None:
+        if not isinstance(rig, Rig):
+            raise ConfigError(f"rig: expected a focusnav.Rig, got {type(rig).__name__}")
+        sensor = SensorModel() if sensor is None else sensor
+        if not isinstance(sensor, SensorModel):
+            raise ConfigError(f"sensor: expected a SensorModel, got {type(sensor).__name__}")
+        if not (math.isfinite(step_px) and step_px > 0):
+            raise ConfigError(f"step_px: expected a positive number, got {step_px!r}")
+        if not (math.isfinite(base_sigma_px) and base_sigma_px >= 0):
+            raise ConfigError(f"base_sigma_px: expected a number >= 0, got {base_sigma_px!r}")
+        if not isinstance(margin_px, int) or margin_px < 0:
+            raise ConfigError(f"margin_px: expected an integer >= 0, got {margin_px!r}")
+        if defocus not in _DEFOCUS:
+            raise ConfigError(
+                f"defocus: expected one of {sorted(_DEFOCUS)}, got {defocus!r}"
+                f"{did_you_mean(str(defocus), _DEFOCUS)}"
+            )
+        if backend not in _BACKENDS:
+            raise ConfigError(
+                f"backend: expected one of {list(_BACKENDS)}, got {backend!r}"
+                f"{did_you_mean(str(backend), _BACKENDS)}"
+            )
+        from focusnav.sim.render import _fast
+
+        if backend == "c" and not _fast.available():
+            raise ConfigError(
+                "backend='c': the C kernel focusnav.sim.render._ckernel is not built; run "
+                "`python setup.py build_ext --inplace` (or reinstall focusnav)"
+            )
+        self.rig = rig
+        self.sensor = sensor
+        self.step_px = float(step_px)
+        self.base_sigma_px = float(base_sigma_px)
+        self.fill = bool(fill)
+        self.margin_px = margin_px
+        self.defocus = defocus
+        self.backend = "c" if backend == "auto" and _fast.available() else backend
+        if self.backend == "auto":
+            self.backend = "numpy"
+
+    # ------------------------------------------------------------------ helpers
+    def _focus(self, focus_m: Sequence[float] | None) -> tuple[float, ...]:
+        n = self.rig.n_cameras
+        if focus_m is None:
+            return self.rig.focus_m
+        try:
+            fs = tuple(float(s) for s in focus_m)
+        except (TypeError, ValueError):
+            raise ConfigError(
+                f"focus_m: expected {n} focus distances (m), got {focus_m!r}"
+            ) from None
+        if len(fs) != n or not all(math.isfinite(s) and s > self.rig.focal_length_m for s in fs):
+            raise ConfigError(
+                f"focus_m: expected {n} finite focus distances beyond the focal length "
+                f"({self.rig.focal_length_m} m), got {focus_m!r}"
+            )
+        return fs
+
+    def optics(self, camera: int, focus_m: float | None = None) -> _defocus.DefocusOptics:
+        """Blur-versus-dioptre of ``camera`` (optionally refocused to ``focus_m``)."""
+        r = self.rig
+        return _defocus.DefocusOptics.thin_lens(
+            focal_length_m=r.focal_length_m,
+            f_number=r.f_number,
+            focus_m=r.focus_m[camera] if focus_m is None else focus_m,
+            pixel_pitch_m=r.pixel_pitch_m,
+        )
+
+    def _cameras(
+        self, pose: tuple[float, float, float], base_z: float, focus: tuple[float, ...]
+    ) -> list[Camera]:
+        cams = cameras(self.rig, pose, base_z=base_z)
+        out = []
+        for i, cam in enumerate(cams):
+            # focus breathing follows the (possibly overridden) focus distance
+            f = self.rig.focal_length_m
+            fp = f * focus[i] / (focus[i] - f) / self.rig.pixel_pitch_m
+            out.append(
+                Camera(
+                    cam.centre,
+                    cam.forward,
+                    cam.right,
+                    cam.down,
+                    fp,
+                    cam.cx,
+                    cam.cy,
+                    cam.width,
+                    cam.height,
+                )
+            )
+        return out
+
+    def cast(
+        self, cam: Camera, packed: PackedScene
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """All-in-focus radiance and axial depth ``(H, W)`` of one pinhole camera."""
+        if self.backend == "c":
+            from focusnav.sim.render import _fast
+
+            return _fast.cast_and_shade(cam, packed)
+        t, prim, face = _raycast.cast_pinhole(cam, packed)
+        rows, cols = np.mgrid[0 : cam.height, 0 : cam.width].astype(np.float64)
+        dirs = cam.directions(rows, cols).reshape(-1, 3)
+        rad = _raycast.radiance_at(
+            cam.centre,
+            dirs,
+            t.ravel(),
+            prim.ravel(),
+            face.ravel(),
+            packed,
+            cam.right / cam.focal_px,
+            cam.down / cam.focal_px,
+        )
+        return rad.reshape(t.shape).astype(np.float32), t.astype(np.float32)
+
+    def _field(
+        self,
+        packed: PackedScene,
+        pose: tuple[float, float, float],
+        base_z: float,
+        focus: tuple[float, ...],
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+        m = self.margin_px
+        n, h, w = self.rig.n_cameras, self.rig.height_px, self.rig.width_px
+        rad = np.empty((n, h, w), dtype=np.float32)
+        dep = np.empty((n, h, w), dtype=np.float32)
+        blur = np.empty((n, h, w), dtype=np.float32)
+        fn = _DEFOCUS[self.defocus]
+        for i, cam in enumerate(self._cameras(pose, base_z, focus)):
+            r_i, d_i = self.cast(cam.with_margin(m), packed)
+            with np.errstate(divide="ignore"):
+                dio = np.where(np.isinf(d_i), 0.0, 1.0 / d_i.astype(np.float64))
+            b_i = fn(
+                r_i,
+                dio,
+                self.optics(i, focus[i]),
+                step_px=self.step_px,
+                base_sigma_px=self.base_sigma_px,
+                fill=self.fill,
+            )
+            sl = (slice(m, m + h), slice(m, m + w))
+            rad[i], dep[i], blur[i] = r_i[sl], d_i[sl], b_i[sl]
+        return rad, dep, blur
+
+    # ------------------------------------------------------------------- public
+    def render(
+        self,
+        scene: Scene,
+        pose: tuple[float, float, float],
+        *,
+        rng: np.random.Generator,
+        base_z: float = 0.0,
+        gains: Sequence[float] | None = None,
+        focus_m: Sequence[float] | None = None,
+        velocity: tuple[float, float] | None = None,
+    ) -> RenderResult:
+        """Render one synchronised frame of every camera.
+
+        Parameters
+        ----------
+        scene : Scene
+        pose : (x, y, yaw)
+            Robot pose in the world (m, m, rad).
+        rng : numpy.random.Generator
+            Sensor noise source (the only randomness).
+        base_z : float, m
+            Height of the floor the robot stands on.
+        gains : sequence of float, optional
+            Per-camera gains for this frame (replacing the sensor's), e.g. gain drift.
+        focus_m : sequence of float, optional
+            Per-camera focus distances for this frame (replacing the rig's), e.g. focus
+            drift; the blur and the focus breathing follow them.
+        velocity : (v, omega), optional
+            Robot velocity (m/s, rad/s) for interlace and motion blur; ignored when
+            neither is enabled in the sensor.
+
+        Returns
+        -------
+        RenderResult
+        """
+        if not isinstance(rng, np.random.Generator):
+            raise ConfigError(f"rng: expected a numpy.random.Generator, got {type(rng).__name__}")
+        p = _check_pose(pose)
+        if not math.isfinite(float(base_z)):
+            raise ConfigError(f"base_z: expected a finite number, got {base_z!r}")
+        focus = self._focus(focus_m)
+        self.sensor.camera_gains(self.rig.n_cameras, gains)  # validate before the work
+        v, om = (0.0, 0.0)
+        if velocity is not None:
+            try:
+                v, om = (float(a) for a in velocity)
+            except (TypeError, ValueError):
+                raise ConfigError(f"velocity: expected (v, omega), got {velocity!r}") from None
+            if not (math.isfinite(v) and math.isfinite(om)):
+                raise ConfigError(f"velocity: expected finite (v, omega), got {velocity!r}")
+        packed = pack_scene(scene)
+        sensor = self.sensor
+        moving = velocity is not None and (v != 0.0 or om != 0.0)
+
+        def at(dt: float) -> tuple[float, float, float]:
+            x, y, yaw = p
+            if abs(om) < 1e-12:
+                return x + v * dt * math.cos(yaw), y + v * dt * math.sin(yaw), yaw
+            r = v / om
+            y2 = yaw + om * dt
+            return (
+                x + r * (math.sin(y2) - math.sin(yaw)),
+                y - r * (math.cos(y2) - math.cos(yaw)),
+                y2,
+            )
+
+        def exposure(
+            t0: float,
+        ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+            if sensor.exposure_s <= 0 or not moving or sensor.motion_samples == 1:
+                return self._field(packed, at(t0), float(base_z), focus)
+            k = sensor.motion_samples
+            acc = None
+            first = None
+            for j in range(k):
+                res = self._field(
+                    packed, at(t0 + sensor.exposure_s * (j + 0.5) / k), float(base_z), focus
+                )
+                first = res if first is None else first
+                acc = res[2].copy() if acc is None else acc + res[2]
+            assert first is not None and acc is not None
+            return first[0], first[1], acc / np.float32(k)
+
+        rad, dep, blur = exposure(0.0)
+        if sensor.interlace and moving:
+            blur = blur.copy()
+            blur[:, 1::2] = exposure(sensor.field_interval_s)[2][:, 1::2]
+        images = sensor.expose(blur, rng=rng, gains=gains)
+        return RenderResult(images=images, depth=dep, radiance=rad, blurred=blur)
