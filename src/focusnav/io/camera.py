@@ -146,6 +146,7 @@ class CameraSource(FrameSource):
                 f"focus: expected one value per device ({len(self.devices)}), got {len(focus)}"
             )
         self.clock = clock
+        self.stamps_on_clock = True
         self.max_failures = int(max_failures)
         self.error: str | None = None
         self.n = 3 if self.layout == "rgb" else len(self.devices)

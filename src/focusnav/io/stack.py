@@ -107,10 +107,14 @@ class FrameSource(ABC):
         Frames read but not delivered (unpaired, incomplete stack at the end).
     ``events`` : list of str
         Human-readable notes about what was dropped and why (bounded).
+    ``stamps_on_clock`` : bool
+        True when the stamps come from the caller's clock (live cameras), so that the live
+        loop can hand them to the safety monitor; False for media time (files, videos, bags).
     """
 
     n: int
     dropped: int = 0
+    stamps_on_clock: bool = False
 
     def __init__(self) -> None:
         self.dropped = 0

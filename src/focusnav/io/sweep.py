@@ -145,6 +145,7 @@ class SweepSource(FrameSource):
         self.settle = settle
         self.phase = phase
         self.n = len(values)
+        self.stamps_on_clock = source.stamps_on_clock
         self.focus_took: list[bool] = []
 
     def __iter__(self) -> Iterator[Stack]:
