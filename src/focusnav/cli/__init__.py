@@ -22,6 +22,7 @@ PROG = "focusnav"
 _COMMANDS: list[str] = [
     "sweep",
     "barn",
+    "rig",
     "replay",
 ]
 
