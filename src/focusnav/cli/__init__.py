@@ -24,6 +24,7 @@ _COMMANDS: list[str] = [
     "barn",
     "rig",
     "replay",
+    "live",
 ]
 
 
