@@ -74,3 +74,51 @@ class SynthStack:
         if dtype == np.uint16:
             return (img * 257).astype(np.uint16)
         return img.astype(dtype)
+
+
+def defocused(stack: SynthStack, focus_m, nominal=(0.4, 1.0, 2.0)) -> NDArray[np.float64]:
+    """The clean stack with extra blur on cameras whose focus drifted (an emulation of the
+    renderer's ``focus_m`` override: sigma 4 px per dioptre of drift)."""
+    out = stack.clean.copy()
+    for i, (f, f0) in enumerate(zip(focus_m, nominal, strict=True)):
+        sigma = 4.0 * abs(1.0 / f - 1.0 / f0)
+        if sigma > 0.05:
+            out[i] = cv2.GaussianBlur(out[i], (0, 0), sigma)
+    return out
+
+
+def closed_loop(
+    specs,
+    *,
+    steps: int,
+    seed: int = 0,
+    source: SynthStack | None = None,
+    pipeline=None,
+    on_step=None,
+):
+    """Run ``steps`` cycles at 4 Hz of synthetic frames -> faults -> Pipeline.
+
+    Returns ``(injector, pipeline)``. The injector's overrides are honoured: ``gains``
+    multiply the cameras, ``focus_m`` blurs the drifted ones (see :func:`defocused`).
+    """
+    from focusnav.runtime import Pipeline
+    from focusnav.sim.faults import FaultInjector
+
+    ss = np.random.SeedSequence(seed)
+    rng_frames, rng_faults = (np.random.default_rng(s) for s in ss.spawn(2))
+    src = source if source is not None else SynthStack(FLOOR)
+    inj = FaultInjector(specs, n_cameras=src.n, rng=rng_faults, focus_m=(0.4, 1.0, 2.0))
+    pipe = pipeline if pipeline is not None else Pipeline(rig=SMALL_RIG)
+    for k in range(steps):
+        t = k * 0.25
+        ov = inj.render_overrides(t)
+        clean = defocused(src, ov["focus_m"]) if "focus_m" in ov else src.clean
+        gains = np.asarray(ov.get("gains", [1.0] * src.n))[:, None, None]
+        img = clean * gains + rng_frames.normal(0.0, src.noise, clean.shape)
+        img = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        frame, stamps = inj.apply(t, img)
+        res = pipe.step(t, frame, stamps=stamps)
+        inj.observe(res)
+        if on_step is not None:
+            on_step(k, res)
+    return inj, pipe

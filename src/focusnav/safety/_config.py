@@ -150,7 +150,7 @@ class SafetyConfig:
     saturated_level: float = 0.98
     saturated_fraction: float = 0.9
     full_scale: float | None = None
-    brightness_ratio: float = 0.5
+    brightness_ratio: float = 0.65
     sharpness_ratio: float = 0.15
     sharpness_fraction: float = 0.6
     suspect_cycles: int = 2

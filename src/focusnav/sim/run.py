@@ -23,7 +23,7 @@ from __future__ import annotations
 import hashlib
 import math
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -45,9 +45,13 @@ class FaultSource(Protocol):
 
     def render_overrides(self, t: float) -> dict[str, Any]: ...
 
-    def apply(self, t: float, images: NDArray[np.uint8]) -> NDArray[np.uint8] | None: ...
+    def apply(
+        self, t: float, images: NDArray[Any], stamps: Any = None
+    ) -> tuple[NDArray[Any] | None, NDArray[np.float64]]: ...
 
-    def report(self) -> dict[str, Any]: ...
+    def observe(self, result: Any) -> None: ...
+
+    def summary(self) -> dict[str, Any]: ...
 
 
 @dataclass(frozen=True)
@@ -113,7 +117,39 @@ def _build_pipeline(scenario: Scenario, pipeline: Any) -> Any:
     controller = PaperController(
         period_s=scenario.robot.cycle_s, n_labels=max(scenario.rig.n_cameras, 3)
     )
-    return Pipeline(rig=scenario.rig, controller=controller, measure="sad")
+    from focusnav.safety import SafetyConfig, SafetyMonitor
+
+    r = scenario.robot
+    limits = {
+        "cycle_s": r.cycle_s,
+        "v_max_m_s": r.max_speed_m_s,
+        "omega_max_rad_s": r.max_omega_rad_s,
+    }
+    cfg = SafetyConfig.from_dict(
+        {**limits, **getattr(scenario, "safety", {})},
+        source=f"{scenario.source or scenario.name}: safety",
+    )
+    monitor = SafetyMonitor(cfg, rig=scenario.rig)
+    return Pipeline(rig=scenario.rig, controller=controller, measure="sad", monitor=monitor)
+
+
+def _build_faults(scenario: Scenario, faults: Any, rng: np.random.Generator) -> FaultSource:
+    from focusnav.sim.faults import FaultInjector
+
+    if faults is None:
+        faults = list(getattr(scenario, "faults", ()))
+    if isinstance(faults, Sequence) and not isinstance(faults, str):
+        from focusnav.sim.sensor import SensorModel
+
+        gains = SensorModel(**scenario.sensor).camera_gains(scenario.rig.n_cameras)
+        return FaultInjector(
+            list(faults),
+            n_cameras=scenario.rig.n_cameras,
+            rng=rng,
+            focus_m=scenario.rig.focus_m,
+            gains=gains.tolist(),
+        )
+    return faults
 
 
 def _build_renderer(scenario: Scenario) -> Any:
@@ -133,7 +169,7 @@ def simulate(
     duration_s: float | None = None,
     seed: int = 0,
     overrides: Mapping[str, Any] | None = None,
-    faults: FaultSource | None = None,
+    faults: FaultSource | Sequence[Any] | None = None,
     pipeline: Any = None,
     renderer: Any = None,
     progress: bool = False,
@@ -153,8 +189,11 @@ def simulate(
         Seeds the people and the sensor noise.
     overrides : mapping, optional
         ``--set`` style key paths (only when ``scenario`` is a name or a path).
-    faults : FaultSource, optional
-        Fault injection (render overrides and frame corruption per cycle).
+    faults : FaultSource or sequence of str / FaultSpec, optional
+        Fault injection (render overrides and frame corruption per cycle), e.g.
+        ``["black:camera=1:at=5"]`` (see :mod:`focusnav.sim.faults`); default: the
+        scenario's ``[[faults]]``. The metrics gain ``faults``, ``hold_stop_fraction`` and
+        ``false_stop_fraction`` (always, with no faults too).
     pipeline : object, optional
         A ``focusnav.runtime.Pipeline`` (default: one with ``PaperController`` and the
         default safety monitor for the scenario's rig).
@@ -190,8 +229,9 @@ def simulate(
     cycle = robot.cycle_s
     n_cycles = max(1, round(T / cycle))
     ss = np.random.SeedSequence(int(seed))
-    people_ss, render_ss = ss.spawn(2)
+    people_ss, render_ss, fault_ss = ss.spawn(3)
     people_rng, render_rng = np.random.default_rng(people_ss), np.random.default_rng(render_ss)
+    injector: FaultSource = _build_faults(scenario, faults, np.random.default_rng(fault_ss))
 
     renderer = renderer if renderer is not None else _build_renderer(scenario)
     pipe = _build_pipeline(scenario, pipeline)
@@ -226,7 +266,7 @@ def simulate(
             t = k * cycle
             people = crowd.primitives()
             scene = world.scene(people)
-            render_kw = dict(faults.render_overrides(t)) if faults is not None else {}
+            render_kw = dict(injector.render_overrides(t))
             rr = renderer.render(
                 scene,
                 pose=(state.x, state.y, state.yaw),
@@ -236,8 +276,9 @@ def simulate(
             )
             images = np.asarray(rr.images)
             digest.update(images.tobytes())
-            frame = faults.apply(t, images) if faults is not None else images
-            res = pipe.step(t, frame)
+            frame, stamps = injector.apply(t, images)
+            res = pipe.step(t, frame, stamps=stamps)
+            injector.observe(res)
             queue.append(res.command)
             command = queue.pop(0)
             raw_reason = res.raw.reason if res.raw is not None else None
@@ -315,8 +356,7 @@ def simulate(
         "render_size_px": [scenario.rig.width_px, scenario.rig.height_px],
         "frames_sha256": digest.hexdigest(),
     }
-    if faults is not None:
-        extra["faults"] = faults.report()
+    extra.update(injector.summary())
     metrics = rec.result(wall_time_s=wall, extra=extra)
     return SimResult(
         scenario=scenario,

@@ -79,6 +79,8 @@ class Scenario:
     sensor: dict[str, Any] = field(default_factory=dict)
     duration_s: float = 180.0
     source: str = ""
+    safety: dict[str, Any] = field(default_factory=dict)
+    faults: tuple[Any, ...] = ()
 
 
 def _scenario_dir() -> Path:
@@ -199,7 +201,7 @@ def apply_overrides(
             parts[1] = _dataclass_key(parts[0], parts[1])
             if parts[0] == "rig" and isinstance(value, list):
                 value = tuple(value)
-        elif parts[0] not in ("world", "name", "description", "duration_s"):
+        elif parts[0] not in ("world", "name", "description", "duration_s", "safety"):
             top = ["rig", "robot", "sensor", "world", "duration_s"]
             raise ConfigError(
                 f"{pre}{dotted!r}: unknown section {parts[0]!r}{did_you_mean(parts[0], top)}"
@@ -211,7 +213,7 @@ def apply_overrides(
             key, idx = (m.group(1), int(m.group(2))) if m else (part, None)
             walked.append(part)
             if key not in node:
-                if idx is None and part in ("rig", "robot", "sensor", "world"):
+                if idx is None and part in ("rig", "robot", "sensor", "world", "safety"):
                     node[key] = {}
                 else:
                     raise ConfigError(
@@ -229,7 +231,7 @@ def apply_overrides(
     return out
 
 
-_TOP = ("name", "description", "duration_s", "rig", "robot", "sensor", "world")
+_TOP = ("name", "description", "duration_s", "rig", "robot", "sensor", "world", "safety", "faults")
 
 
 def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario:
@@ -275,6 +277,7 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario
     if "world" not in data:
         raise ConfigError(f"{pre}world: missing (a [world] table is required)")
     world = world_from_dict(data["world"], source=source, path="world")
+    safety, faults = _safety_and_faults(data, pre)
     if not world.name:
         world = _renamed(world, name)
     return Scenario(
@@ -286,7 +289,28 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario
         sensor=sections["sensor"],
         duration_s=float(dur),
         source=source,
+        safety=safety,
+        faults=faults,
     )
+
+
+def _safety_and_faults(data: Mapping[str, Any], pre: str) -> tuple[dict[str, Any], tuple[Any, ...]]:
+    """The ``[safety]`` table (validated as a SafetyConfig) and the ``[[faults]]`` list."""
+    from focusnav.safety import SafetyConfig
+    from focusnav.sim.faults import parse_faults
+
+    safety = data.get("safety", {})
+    if not isinstance(safety, Mapping):
+        raise ConfigError(f"{pre}safety: expected a table, got {safety!r}")
+    SafetyConfig.from_dict(safety, source=f"{pre}safety")
+    faults = data.get("faults", [])
+    if not isinstance(faults, list):
+        raise ConfigError(f"{pre}faults: expected a list of [[faults]] tables, got {faults!r}")
+    try:
+        specs = tuple(parse_faults(faults))
+    except ConfigError as exc:
+        raise ConfigError(f"{pre}{exc}") from None
+    return dict(safety), specs
 
 
 def _renamed(world: World, name: str) -> World:
