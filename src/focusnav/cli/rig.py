@@ -257,7 +257,7 @@ def _text(rig: Rig, rep: dict[str, Any]) -> str:
         + ("no height" if hr is None else f"height {hr[0]:.3f}-{hr[1]:.3f} m")
         + (
             ""
-            if pp["boundary_height_m"] is None
+            if pp["boundary_height_m"] is None or hr is None
             else f" (crossover on the row boundary at {pp['boundary_height_m']:.3f} m)"
         )
     )
