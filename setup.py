@@ -7,6 +7,7 @@ from setuptools import Extension, setup
 # compiler at -O3; no -march=native so that a built wheel runs on any x86-64/aarch64.
 EXTENSIONS = [
     # (module name, C source)
+    ("focusnav.perception._sadkernel", "src/focusnav/perception/_sadkernel.c"),
 ]
 
 setup(

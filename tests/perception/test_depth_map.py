@@ -362,3 +362,50 @@ def test_common_gain_leaves_labels_unchanged(scale, seed, measure):
     d1 = depth_map(stack * scale, grid=(2, 2), measure=measure, noise_sigma=0, min_margin=1.0)
     np.testing.assert_array_equal(d0.labels, d1.labels)
     np.testing.assert_allclose(d0.margin, d1.margin, rtol=1e-9)
+
+
+# ------------------------------------------------------------- C kernel vs NumPy
+@settings(max_examples=60, deadline=None)
+@given(
+    h=st.integers(3, 40),
+    w=st.integers(3, 50),
+    rows=st.integers(1, 4),
+    cols=st.integers(1, 5),
+    dtype=st.sampled_from([np.uint8, np.uint16]),
+    measure=st.sampled_from(["sad", "sad_interlaced"]),
+    seed=st.integers(0, 2**16),
+    dark=st.integers(-1, 300),
+    span=st.integers(0, 300),
+)
+def test_c_kernel_equals_numpy(h, w, rows, cols, dtype, measure, seed, dark, span):
+    from hypothesis import assume
+
+    from focusnav.perception._depth import _c_kernel
+
+    assume(h >= 3 * rows and w >= 3 * cols)
+    rng = np.random.default_rng(seed)
+    hi = np.iinfo(dtype).max
+    stack = rng.integers(0, hi + 1, (2, h, w), dtype=dtype)
+    stack[1] = rng.integers(0, 4, (h, w)).astype(dtype) * (hi // 3)  # many clipped values
+    re = _measures.region_edges(h, rows)
+    ce = _measures.region_edges(w, cols)
+    sat = dark + 1 + span
+    lag = 1 if measure == "sad" else 2
+    sharp, clipped, bad = _c_kernel().region_sad(list(stack), re, ce, lag, dark, sat, 0.5)
+    ref = np.stack([_measures.region_sharpness(im, measure, re, ce) for im in stack])
+    np.testing.assert_array_equal(sharp, ref)
+    cref = np.stack([_measures.region_counts((im >= sat) | (im <= dark), re, ce) for im in stack])
+    np.testing.assert_array_equal(clipped, cref)
+    area = np.diff(re)[:, None] * np.diff(ce)[None, :]
+    np.testing.assert_array_equal(bad, (cref > 0.5 * area).any(axis=0))
+
+
+def test_fast_path_and_float_path_agree():
+    from focusnav.perception._example import example_stack
+
+    stack, _truth = example_stack(shape=(120, 160), seed=3)
+    fast = depth_map(stack)
+    slow = depth_map(stack.astype(np.float64))
+    np.testing.assert_array_equal(fast.sharpness, slow.sharpness)
+    np.testing.assert_array_equal(fast.labels, slow.labels)
+    np.testing.assert_array_equal(fast.margin, slow.margin)

@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from focusnav._util import ConfigError, InputError, did_you_mean
+from focusnav._util import ConfigError, FocusnavError, InputError, did_you_mean
 from focusnav.perception import _measures
 from focusnav.perception._measures import MEASURES
 
@@ -28,7 +29,7 @@ INVALID: int = -2
 _DTYPES = (np.dtype(np.uint8), np.dtype(np.uint16), np.dtype(np.float32), np.dtype(np.float64))
 _MIN_REGION = 3  # pixels per region side: every measure then has at least one term
 
-_DEFAULTS: dict[str, float | None] = {
+_DEFAULTS: dict[str, Any] = {
     "noise_sigma": 1.0,
     "min_margin": 1.03,
     "saturation_level": None,
@@ -283,38 +284,47 @@ def depth_map(
     >>> print(depth_map([sharp, soft], grid=(1, 2)))
     N N
     """
-    opts = _check_options(options)
+    opts = _check_options(options) if options else _DEFAULTS
     rows, cols = _check_grid(grid)
     measure = _check_measure(measure)
     stack = check_images(images)
     n = len(stack)
     h, w = stack[0].shape
-    if h < _MIN_REGION * rows or w < _MIN_REGION * cols:
-        raise InputError(
-            f"images: shape {(h, w)} is too small for grid {(rows, cols)}: each region needs "
-            f"at least {_MIN_REGION} x {_MIN_REGION} pixels"
-        )
-    re = _measures.region_edges(h, rows)
-    ce = _measures.region_edges(w, cols)
+    re, ce, area = _geometry(h, w, rows, cols)
     dtype = stack[0].dtype
     fs = full_scale(dtype)
     sat = fs if opts["saturation_level"] is None else opts["saturation_level"]
     dark = 2.0 * fs / 255.0 if opts["dark_level"] is None else opts["dark_level"]
-    sigma = np.full(n, opts["noise_sigma"], dtype=np.float64)
+    max_clipped = opts["max_clipped_fraction"] * area
 
+    if normalisation is None and measure in _C_MEASURES and dtype.kind == "u":
+        # Fast path: one pass of the C kernel over each image gives both the region sums
+        # and the clipped-pixel counts.
+        imgs = [a if a.strides[1] == a.itemsize else np.ascontiguousarray(a) for a in stack]
+        # v <= dark <=> v <= floor(dark) and v >= sat <=> v >= ceil(sat) for integers.
+        dark_i = max(math.floor(dark), -1)
+        sat_i = min(math.ceil(sat), int(fs) + 1)
+        kernel = _c_kernel()
+        sharp, _clipped, bad = kernel.region_sad(
+            imgs, re, ce, _C_MEASURES[measure], dark_i, sat_i, opts["max_clipped_fraction"]
+        )
+        floor = _unit_floor(h, w, rows, cols, measure) * opts["noise_sigma"]
+        labels, margin = kernel.classify(sharp, floor, bad, opts["min_margin"])
+        return DepthMap(labels, sharp, margin, measure, (rows, cols))
+
+    sigma = np.full(n, opts["noise_sigma"], dtype=np.float64)
     if normalisation is not None:
         work: Sequence[NDArray[Any]] | NDArray[np.float64] = normalisation.apply(stack)
         sigma = sigma * normalisation.gain
     else:
         work = stack
-
-    area = (np.diff(re)[:, None] * np.diff(ce)[None, :]).astype(np.float64)
     sharp = np.empty((n, rows, cols), dtype=np.float64)
     bad = np.zeros((rows, cols), dtype=bool)
     for k in range(n):
         raw = stack[k]
-        clipped = (raw >= sat) | (raw <= dark)
-        bad |= _measures.region_counts(clipped, re, ce) > opts["max_clipped_fraction"] * area
+        with np.errstate(invalid="ignore"):
+            clipped_k = (raw >= sat) | (raw <= dark)
+        bad |= _measures.region_counts(clipped_k, re, ce) > max_clipped
         sharp[k] = _measures.region_sharpness(work[k], measure, re, ce)
         if work[k].dtype.kind == "f":
             nonfinite = ~np.isfinite(work[k])
@@ -327,26 +337,75 @@ def depth_map(
     return _classify(sharp, floor, bad, opts["min_margin"], measure, (rows, cols))
 
 
+# Measures the C kernel computes, with their vertical row lag.
+_C_MEASURES = {"sad": 1, "sad_interlaced": 2}
+
+
+_KERNEL: Any = None
+
+
+def _c_kernel() -> Any:
+    global _KERNEL
+    if _KERNEL is not None:
+        return _KERNEL
+    try:
+        from focusnav.perception import _sadkernel
+    except ImportError as exc:  # a source checkout without ``build_ext``
+        raise FocusnavError(
+            "the C kernel focusnav.perception._sadkernel is not built; install with "
+            "'pip install .' (needs a C compiler) or run 'python setup.py build_ext --inplace'"
+        ) from exc
+    _KERNEL = _sadkernel
+    return _KERNEL
+
+
+@lru_cache(maxsize=32)
+def _unit_floor(h: int, w: int, rows: int, cols: int, measure: str) -> NDArray[np.float64]:
+    """Noise floor (rows, cols) at sigma = 1 DN for measures proportional to sigma."""
+    re, ce, _ = _geometry(h, w, rows, cols)
+    f = _measures.noise_floor(measure, np.ones(1), re, ce)[0]
+    f.flags.writeable = False
+    return f
+
+
+@lru_cache(maxsize=32)
+def _geometry(
+    h: int, w: int, rows: int, cols: int
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
+    """Region edges and areas for an image size and grid (cached, read-only)."""
+    if h < _MIN_REGION * rows or w < _MIN_REGION * cols:
+        raise InputError(
+            f"images: shape {(h, w)} is too small for grid {(rows, cols)}: each region needs "
+            f"at least {_MIN_REGION} x {_MIN_REGION} pixels"
+        )
+    re = _measures.region_edges(h, rows)
+    ce = _measures.region_edges(w, cols)
+    area = (np.diff(re)[:, None] * np.diff(ce)[None, :]).astype(np.float64)
+    for a in (re, ce, area):
+        a.flags.writeable = False
+    return re, ce, area
+
+
 def _classify(
     sharp: NDArray[np.float64],
     floor: NDArray[np.float64],
     bad: NDArray[np.bool_],
-    min_margin: float | None,
+    min_margin: float,
     measure: str,
     grid: tuple[int, int],
 ) -> DepthMap:
-    """Turn region sharpness into labels and margins."""
-    n = sharp.shape[0]
-    bad = bad | ~np.isfinite(sharp).all(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        clean = np.where(bad, 0.0, sharp)
-        winner = np.argmax(clean, axis=0)  # first maximum: a tie goes to the nearer focus
-        best = np.max(clean, axis=0)
-        runner = np.partition(clean, n - 2, axis=0)[n - 2]
-        margin = best / runner
-    labels = (n - 1 - winner).astype(np.int8)
-    unknown = (clean < floor).all(axis=0) | ~(margin >= (min_margin or 1.0))
-    labels[unknown] = UNKNOWN
-    labels[bad] = INVALID
-    margin[bad] = np.nan
-    return DepthMap(labels=labels, sharpness=sharp, margin=margin, measure=measure, grid=grid)
+    """Turn region sharpness into labels and margins.
+
+    Per cell: INVALID if ``bad`` or any image's sharpness is not finite; otherwise the
+    winner is the first (nearest-focus) maximum, ``margin = best / runner-up`` (``inf``
+    if the runner-up is 0, ``nan`` if both are), and the cell is UNKNOWN if every image is
+    below its noise floor or ``not margin >= min_margin``. Implemented once, in C, for
+    every measure.
+    """
+    labels, margin = _c_kernel().classify(
+        np.ascontiguousarray(sharp, dtype=np.float64),
+        np.ascontiguousarray(floor, dtype=np.float64),
+        np.ascontiguousarray(bad, dtype=np.bool_),
+        float(min_margin),
+    )
+    return DepthMap(labels, sharp, margin, measure, grid)

@@ -1,0 +1,132 @@
+"""Benchmark of :func:`focusnav.depth_map` against references run in the same process.
+
+On a 640x480x3 uint8 stack (the paper's frame), ``sad`` measure, 8x5 grid, one core:
+
+- ``memcpy``: copying the same bytes once, the physical floor of any one-pass method;
+- ``numpy_reference``: a plain NumPy implementation (int16 differences, ``reduceat``);
+- ``opencv_reference``: an OpenCV composition (``cv2.absdiff`` of shifted views, then
+  region sums from ``cv2.integral`` tables).
+
+Both references are checked to give exactly our sharpness before they are timed.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["numpy_reference", "opencv_reference", "perception_bench"]
+
+GOAL_MS = 0.25
+GOAL_OPENCV_RATIO = 5.0
+
+
+def numpy_reference(
+    stack: NDArray[np.uint8], re: NDArray[np.intp], ce: NDArray[np.intp]
+) -> NDArray[np.float64]:
+    """Region SAD (n, rows, cols) in plain NumPy (the package's own NumPy path)."""
+    from focusnav.perception._measures import region_sharpness
+
+    return np.stack([region_sharpness(im, "sad", re, ce) for im in stack])
+
+
+def opencv_reference(
+    stack: NDArray[np.uint8], re: NDArray[np.intp], ce: NDArray[np.intp]
+) -> NDArray[np.float64]:
+    """Region SAD (n, rows, cols) composed from OpenCV primitives."""
+    import cv2
+
+    out = np.empty((len(stack), len(re) - 1, len(ce) - 1))
+    # Horizontal differences live in columns 0..W-2, vertical ones in rows 0..H-2; the
+    # last region's far edge is therefore one less.
+    ce_h = ce.copy()
+    ce_h[-1] -= 1
+    re_v = re.copy()
+    re_v[-1] -= 1
+    for k, im in enumerate(stack):
+        dh = cv2.absdiff(im[:, 1:], im[:, :-1])
+        dh[:, ce[1:-1] - 1] = 0  # pairs straddling a region edge
+        dv = cv2.absdiff(im[1:], im[:-1])
+        dv[re[1:-1] - 1] = 0
+        ih = cv2.integral(dh, sdepth=cv2.CV_32S)
+        iv = cv2.integral(dv, sdepth=cv2.CV_32S)
+        sh = ih[np.ix_(re, ce_h)].astype(np.float64)
+        sv = iv[np.ix_(re_v, ce)].astype(np.float64)
+        out[k] = np.diff(np.diff(sh, axis=0), axis=1) + np.diff(np.diff(sv, axis=0), axis=1)
+    return out
+
+
+def _median_ms(fn: Callable[[], Any], repeats: int, warmup: int) -> float:
+    for _ in range(warmup):
+        fn()
+    times = np.empty(repeats)
+    clock = time.perf_counter
+    for i in range(repeats):
+        t0 = clock()
+        fn()
+        times[i] = clock() - t0
+    return float(np.median(times) * 1e3)
+
+
+def perception_bench(*, quick: bool = False) -> dict[str, Any]:
+    """Time ``depth_map`` and the references; return medians (ms) and ratios.
+
+    Parameters
+    ----------
+    quick : bool
+        Fewer repetitions (about a second in all instead of several).
+
+    Returns
+    -------
+    dict
+        ``depth_map_ms``, ``memcpy_ms``, ``numpy_reference_ms``, ``opencv_reference_ms``,
+        ``opencv_over_depth_map``, ``numpy_over_depth_map``, ``depth_map_over_memcpy``,
+        ``goal_ms``, ``goal_met``, and a description of the run.
+    """
+    import cv2
+
+    from focusnav.perception._depth import _geometry, depth_map
+    from focusnav.perception._example import example_stack
+
+    repeats = 200 if quick else 2000
+    ref_repeats = 30 if quick else 200
+    stack, _ = example_stack(shape=(480, 640), seed=0)
+    re, ce, _area = _geometry(480, 640, 5, 8)
+    ours = depth_map(stack, grid=(5, 8), measure="sad")
+    for name, ref in (("numpy", numpy_reference), ("opencv", opencv_reference)):
+        if not np.array_equal(ref(stack, re, ce), ours.sharpness):  # pragma: no cover
+            raise RuntimeError(f"{name} reference disagrees with depth_map; benchmark void")
+
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)  # one core for everybody
+    try:
+        buf = np.empty_like(stack)
+        t_ours = _median_ms(lambda: depth_map(stack, grid=(5, 8)), repeats, repeats // 10)
+        t_copy = _median_ms(lambda: np.copyto(buf, stack), repeats, repeats // 10)
+        t_np = _median_ms(lambda: numpy_reference(stack, re, ce), ref_repeats, 3)
+        t_cv = _median_ms(lambda: opencv_reference(stack, re, ce), ref_repeats, 3)
+    finally:
+        cv2.setNumThreads(threads)
+    return {
+        "benchmark": "depth_map 640x480x3 uint8, measure sad, grid 5x8, one core",
+        "repeats": repeats,
+        "reference_repeats": ref_repeats,
+        "depth_map_ms": round(t_ours, 5),
+        "memcpy_ms": round(t_copy, 5),
+        "numpy_reference_ms": round(t_np, 5),
+        "opencv_reference_ms": round(t_cv, 5),
+        "opencv_over_depth_map": round(t_cv / t_ours, 2),
+        "numpy_over_depth_map": round(t_np / t_ours, 2),
+        "depth_map_over_memcpy": round(t_ours / t_copy, 2),
+        "goal_ms": GOAL_MS,
+        "goal_opencv_ratio": GOAL_OPENCV_RATIO,
+        "goal_met": bool(t_ours <= GOAL_MS and t_cv / t_ours >= GOAL_OPENCV_RATIO),
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "numpy": np.__version__,
+        "opencv": cv2.__version__,
+    }
