@@ -20,11 +20,14 @@ PROG = "focusnav"
 
 # Sub-command modules, in the order ``focusnav --help`` lists them.
 _COMMANDS: list[str] = [
+    "depth",
     "sweep",
     "barn",
     "rig",
     "replay",
     "live",
+    "bench",
+    "calibrate",
 ]
 
 

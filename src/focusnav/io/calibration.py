@@ -29,7 +29,8 @@ File format (TOML, written by :func:`save_calibration`)::
     cells = [[0, 0, ...], ...]         # modal label per cell (rows x cols)
     row_margin = [1.21, ...]           # median winner/runner-up sharpness ratio per row
     row_min_margin = [1.08, ...]       # 5th percentile per row
-    row_stability = [1.0, ...]         # fraction of cells (all frames) that read the row label
+    row_stability = [1.0, ...]         # how often cells keep their label over the clip
+    row_agreement = [1.0, ...]         # fraction of the row's cells reading the row label
 """
 
 from __future__ import annotations
@@ -58,7 +59,14 @@ FORMAT = "focusnav-calibration"
 _TOP_KEYS = {"format", "version", "source", "frames", "rig", "normalisation", "floor"}
 _RIG_KEYS = {"n_cameras", "grid", "measure", "width_px", "height_px"}
 _NORM_KEYS = {"gain", "offset"}
-_FLOOR_KEYS = {"labels", "cells", "row_margin", "row_min_margin", "row_stability"}
+_FLOOR_KEYS = {
+    "labels",
+    "cells",
+    "row_margin",
+    "row_min_margin",
+    "row_stability",
+    "row_agreement",
+}
 
 
 class CalibrationRefused(InputError):
@@ -86,7 +94,10 @@ class Calibration:
     row_margin, row_min_margin : (rows,) ndarray of float64
         Median and 5th-percentile winner/runner-up sharpness ratio per row (>= 1).
     row_stability : (rows,) ndarray of float64
-        Fraction of the row's cells, over all frames, reading the row's label.
+        Fraction of (frame, cell) readings of the row equal to the cell's modal label
+        (stability over time).
+    row_agreement : (rows,) ndarray of float64
+        Fraction of the row's cells whose modal label is the row's label (uniformity).
     n_cameras : int
     grid : (int, int)
     measure : str
@@ -104,6 +115,7 @@ class Calibration:
     row_margin: np.ndarray
     row_min_margin: np.ndarray
     row_stability: np.ndarray
+    row_agreement: np.ndarray
     n_cameras: int
     grid: tuple[int, int]
     measure: str
@@ -154,6 +166,7 @@ class Calibration:
             "row_margin": [_r(x) for x in self.row_margin],
             "row_min_margin": [_r(x) for x in self.row_min_margin],
             "row_stability": [_r(x) for x in self.row_stability],
+            "row_agreement": [_r(x) for x in self.row_agreement],
             "gain": None if norm is None else [_r(x) for x in norm.gain],
             "offset": None if norm is None else [_r(x) for x in norm.offset],
         }
@@ -172,6 +185,8 @@ def calibrate_floor(
     min_frames: int = 3,
     min_margin: float = 1.05,
     min_stability: float = 0.9,
+    min_agreement: float = 0.8,
+    floor_rows: int = 2,
     source: str = "",
     depth_options: Mapping[str, Any] | None = None,
 ) -> Calibration:
@@ -193,7 +208,13 @@ def calibrate_floor(
     min_margin : float
         Every row's median winner/runner-up ratio must reach this (>= 1).
     min_stability : float
-        Every row's cells must read the row's label at least this often (0..1).
+        Every cell must read its usual (modal) label in at least this fraction of the
+        frames (0..1): the pattern must be stable over time.
+    min_agreement : float
+        The bottom ``floor_rows`` rows' cells must read their row's label at least this
+        often (0..1; the safety monitor's self-test asks 0.8 of them).
+    floor_rows : int
+        Rows the safety monitor's floor checks judge (the paper's bottom two).
     source : str
         Recorded in the file.
     depth_options : mapping, optional
@@ -249,21 +270,24 @@ def calibrate_floor(
             cells[r, c] = _mode(labels[:, r, c])
     row_labels: list[int] = []
     stability = np.empty(rows)
+    agreement = np.empty(rows)
     med = np.empty(rows)
     low = np.empty(rows)
     reasons: list[str] = []
     for r in range(rows):
         lab = _mode(labels[:, r, :].ravel())
         row_labels.append(lab)
-        stability[r] = float(np.mean(labels[:, r, :] == lab))
+        # over time: how often each cell reads its own usual label
+        stability[r] = float(np.mean(labels[:, r, :] == cells[r][None, :]))
+        # across the row: how many cells usually read the row's label
+        agreement[r] = float(np.mean(cells[r] == lab))
         m = margins[:, r, :]
-        m = m[np.isfinite(m) | (m == np.inf)]
-        m = np.minimum(m, 1e6)
+        m = np.minimum(m[~np.isnan(m)], 1e6)
         med[r] = float(np.median(m)) if m.size else float("nan")
         low[r] = float(np.percentile(m, 5)) if m.size else float("nan")
-        unknown = float(np.mean(labels[:, r, :] < 0))
         if lab < 0:
             what = "UNKNOWN" if lab == -1 else "INVALID"
+            unknown = float(np.mean(labels[:, r, :] < 0))
             reasons.append(
                 f"row {r} reads {what} ({unknown:.0%} of its cells unknown or invalid): "
                 "too little texture or unusable pixels"
@@ -273,9 +297,17 @@ def calibrate_floor(
             reasons.append(f"row {r} margin {med[r]:.3f} is below {min_margin:g}")
         if stability[r] < min_stability:
             reasons.append(
-                f"row {r} reads {lab} in only {stability[r]:.0%} of cells over {len(frames)} "
-                f"frames (need {min_stability:.0%}): the pattern is unstable"
+                f"row {r}: its cells keep their label in only {stability[r]:.0%} of "
+                f"{len(frames)} frames (need {min_stability:.0%}): the pattern is unstable"
             )
+    bottom = slice(rows - min(floor_rows, rows), rows)
+    bottom_agreement = float(np.mean(cells[bottom] == np.asarray(row_labels)[bottom, None]))
+    if bottom_agreement < min_agreement:
+        reasons.append(
+            f"the bottom {floor_rows} rows agree with their row label in only "
+            f"{bottom_agreement:.0%} of cells (need {min_agreement:.0%}): the floor check "
+            "would fail on this floor"
+        )
     good = [x for x in row_labels if x >= 0]
     if len(good) == rows:
         if any(b < a for a, b in itertools.pairwise(row_labels)):
@@ -295,6 +327,7 @@ def calibrate_floor(
         row_margin=med,
         row_min_margin=low,
         row_stability=stability,
+        row_agreement=agreement,
         n_cameras=n,
         grid=(int(rows), int(cols)),
         measure=measure,
@@ -362,6 +395,7 @@ def save_calibration(cal: Calibration, path: str | Path) -> Path:
         f"row_margin = {_toml_list(cal.row_margin)}",
         f"row_min_margin = {_toml_list(cal.row_min_margin)}",
         f"row_stability = {_toml_list(cal.row_stability)}",
+        f"row_agreement = {_toml_list(cal.row_agreement)}",
         "",
     ]
     p.write_text("\n".join(lines), encoding="utf-8")
@@ -423,6 +457,7 @@ def load_calibration(path: str | Path) -> Calibration:
         row_margin = np.asarray(floor["row_margin"], dtype=np.float64)
         row_min = np.asarray(floor["row_min_margin"], dtype=np.float64)
         row_stab = np.asarray(floor["row_stability"], dtype=np.float64)
+        row_agree = np.asarray(floor["row_agreement"], dtype=np.float64)
     except KeyError as exc:
         raise ConfigError(f"{p}: missing key {exc.args[0]!r}") from None
     except (TypeError, ValueError) as exc:
@@ -444,6 +479,7 @@ def load_calibration(path: str | Path) -> Calibration:
         ("row_margin", row_margin),
         ("row_min_margin", row_min),
         ("row_stability", row_stab),
+        ("row_agreement", row_agree),
     ):
         if arr.shape != (grid[0],):
             raise ConfigError(f"{p}: floor.{name} must have {grid[0]} values, got {arr.shape}")
@@ -467,6 +503,7 @@ def load_calibration(path: str | Path) -> Calibration:
         row_margin=row_margin,
         row_min_margin=row_min,
         row_stability=row_stab,
+        row_agreement=row_agree,
         n_cameras=n,
         grid=grid,
         measure=measure,

@@ -99,7 +99,7 @@ class ImageFileSource(FrameSource):
     per_camera : sequence of (str, Path or sequence), optional
         One glob or list per camera, nearest focus first.
     n : int
-        Cameras per stack for ``files`` (default 3).
+        Cameras per stack for ``files`` (default 3; 1 for the frames of a focus sweep).
     layout : {"mono", "rgb"}
         ``"rgb"``: every file holds three cameras in its channels.
     period : float, seconds
@@ -140,8 +140,8 @@ class ImageFileSource(FrameSource):
                 groups = [[p] for p in paths]
                 self.n = 3
             else:
-                if not isinstance(n, int) or n < 2:
-                    raise InputError(f"n: expected an int >= 2, got {n!r}")
+                if not isinstance(n, int) or n < 1:
+                    raise InputError(f"n: expected an int >= 1, got {n!r}")
                 if len(paths) % n:
                     raise InputError(
                         f"files: {len(paths)} files do not group into stacks of n={n} "
