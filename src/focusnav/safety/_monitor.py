@@ -247,6 +247,8 @@ class SafetyMonitor:
         self._self_test_frames = 0
         self._self_test_hits = 0
         self._self_test_cells = 0
+        self._self_test_far_close = 0
+        self._self_test_far_cells = 0
         self._anomaly_since: float | None = None
 
     def reset(self) -> None:
@@ -558,10 +560,27 @@ class SafetyMonitor:
             self._self_test_frames += 1
             self._self_test_hits += int(np.count_nonzero(floor == exp))
             self._self_test_cells += floor.size
+            # Rows the rig predicts far must not read close: with the default rig a stack
+            # given farthest first leaves the medium floor rows medium but turns far into close.
+            far_rows = np.flatnonzero(np.asarray(self.expected_floor) == 0)
+            self._self_test_far_close += int(
+                np.count_nonzero(labels[far_rows] == self.n_cameras - 1)
+            )
+            self._self_test_far_cells += far_rows.size * cols
             if self._self_test_frames >= cfg.self_test_frames:
                 self._self_test_done = True
                 frac = self._self_test_hits / self._self_test_cells
-                if frac < cfg.self_test_match:
+                close_frac = self._self_test_far_close / max(self._self_test_far_cells, 1)
+                if close_frac >= 0.5:
+                    self._latch(
+                        t,
+                        "floor_self_test",
+                        f"{close_frac:.0%} of the cells the rig predicts far read close "
+                        f"(rows {far_rows.tolist()}): a stack not ordered nearest focus first, "
+                        f"or something against the lenses; last reading {labels.tolist()}; "
+                        f"refusing to drive",
+                    )
+                elif frac < cfg.self_test_match:
                     self._latch(
                         t,
                         "floor_self_test",

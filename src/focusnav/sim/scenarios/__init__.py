@@ -133,14 +133,52 @@ def load_scenario(
         invalid values or unknown keys (naming the file and key path).
     """
     p = _resolve(name_or_path)
-    try:
-        with p.open("rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: {exc}") from None
+    data = _read_toml(p)
     if overrides:
         data = apply_overrides(data, overrides, source="--set")
     return scenario_from_dict(data, source=str(p) if p.parent != _scenario_dir() else p.name)
+
+
+#: Hostile-input limits of scenario/world files, checked before parsing.
+MAX_FILE_BYTES = 8 * 1024 * 1024
+MAX_NESTING = 32
+
+
+def _read_toml(p: Path) -> dict[str, Any]:
+    """Parse a TOML file after checking its size and bracket nesting (a deeply nested or huge
+    file is rejected before the parser allocates or recurses)."""
+    try:
+        size = p.stat().st_size
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    if size > MAX_FILE_BYTES:
+        raise ConfigError(f"{p}: {size} bytes is larger than the {MAX_FILE_BYTES}-byte limit")
+    raw = p.read_bytes()
+    depth = deepest = 0
+    quote: int | None = None
+    for ch in raw:
+        if quote is not None:
+            if ch == quote or ch == 10:  # end of a (single-line) string
+                quote = None
+        elif ch in (34, 39):  # " or '
+            quote = ch
+        elif ch in (91, 123):  # [ {
+            depth += 1
+            deepest = max(deepest, depth)
+            if deepest > MAX_NESTING:
+                raise ConfigError(f"{p}: nested deeper than {MAX_NESTING} levels of [ or {{")
+        elif ch in (93, 125):  # ] }
+            depth = max(depth - 1, 0)
+        elif ch == 35:  # a comment: skip to the end of the line
+            quote = 10
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ConfigError(f"{p}: not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: nested too deeply") from None
 
 
 def parse_value(text: str) -> Any:
