@@ -34,8 +34,10 @@ __all__ = [
     "DEPTH_INVALID",
     "DEPTH_UNKNOWN",
     "IMAGE_TYPES",
+    "SIM_EPOCH_NS",
     "BagRecorder",
     "BagSource",
+    "SimBagRecorder",
     "bag_topics",
     "decode_image",
     "labels_to_mono8",
@@ -634,3 +636,91 @@ def seconds_to_ns(t: float) -> int:
     if not math.isfinite(t) or t < 0:
         raise InputError(f"time: expected finite seconds >= 0, got {t!r}")
     return round(t * 1e9)
+
+
+#: Simulated runs are stamped from this epoch (2000-01-01T00:00:00Z): deterministic, and
+#: never the zero stamp that ROS tools read as "unset".
+SIM_EPOCH_NS = 946_684_800 * 1_000_000_000
+
+
+class SimBagRecorder:
+    """Record a simulated run as a rosbag2 MCAP bag, one call per control cycle.
+
+    Pass it to :func:`focusnav.sim.run.simulate` (``recorder=``) or call :meth:`cycle`
+    yourself. Per cycle it writes the camera images, the depth map, the command that the
+    pipeline produced (``/cmd_vel``, ``/cmd_vel_stamped``), the status line, and the robot's
+    pose (``/odom``, ``/tf`` odom -> base_link). Stamps are simulated time from
+    :data:`SIM_EPOCH_NS`.
+
+    Parameters
+    ----------
+    path : str or Path
+        Bag directory to create; must not exist.
+    images : bool
+        Record the camera images (the largest part of the bag).
+    """
+
+    def __init__(self, path: str | Path, *, images: bool = True) -> None:
+        self.bag = BagRecorder(path)
+        self.images = images
+        self.cycles = 0
+
+    def open(self) -> SimBagRecorder:
+        self.bag.open()
+        return self
+
+    def cycle(
+        self,
+        t: float,
+        *,
+        images: np.ndarray | None,
+        result: Any,
+        pose: tuple[float, float, float],
+        v: float,
+        omega: float,
+    ) -> None:
+        """Write one cycle.
+
+        Parameters
+        ----------
+        t : float, s
+            Simulated time.
+        images : (n, H, W) ndarray or None
+            What the cameras delivered this cycle (None: no frame).
+        result : focusnav.runtime.StepResult
+        pose : (x, y, yaw) : m, m, rad
+            Robot pose in the world (``odom``) frame.
+        v, omega : float
+            The robot's actual speed (m/s) and yaw rate (rad/s).
+        """
+        if self.bag._writer is None:
+            self.open()
+        ns = SIM_EPOCH_NS + round(float(t) * 1e9)
+        if images is not None and self.images:
+            self.bag.write_images(ns, np.asarray(images))
+        if result.depth is not None:
+            self.bag.write_depth(ns, np.asarray(result.depth.labels))
+        self.bag.write_cmd(ns, result.command.v, result.command.omega)
+        import json
+
+        status = {"state": str(result.state), "reason": result.command.reason}
+        status["events"] = list(result.events)
+        self.bag.write_status(ns, json.dumps(status))
+        x, y, yaw = (float(p) for p in pose)
+        self.bag.write_odom_tf(ns, x=x, y=y, yaw=yaw, v=float(v), omega=float(omega))
+        self.cycles += 1
+
+    def close(self) -> None:
+        self.bag.close()
+
+    def __enter__(self) -> Self:
+        self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()

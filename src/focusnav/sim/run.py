@@ -176,6 +176,7 @@ def simulate(
     snapshots: int = 4,
     movie_frames: int = 120,
     on_cycle: Callable[[int, float], None] | None = None,
+    recorder: Any = None,
 ) -> SimResult:
     """Run a scenario in closed loop and measure it.
 
@@ -207,6 +208,10 @@ def simulate(
         At most this many frames are kept for the animation (0: none).
     on_cycle : callable ``(k, t)``, optional
         Called after every cycle.
+    recorder : object, optional
+        Called every cycle as ``recorder.cycle(t, images=, result=, pose=, v=, omega=)``
+        with what the pipeline saw, its StepResult and the robot's pose and speeds
+        (e.g. :class:`focusnav.io.SimBagRecorder` for a rosbag2 MCAP of the run).
 
     Returns
     -------
@@ -292,6 +297,15 @@ def simulate(
                 pipeline_state=str(res.state),
             )
             path[k] = (t, state.x, state.y, state.yaw, state.v, state.omega, state.base_z)
+            if recorder is not None:
+                recorder.cycle(
+                    t,
+                    images=frame,
+                    result=res,
+                    pose=(state.x, state.y, state.yaw),
+                    v=state.v,
+                    omega=state.omega,
+                )
             n_events = len(rec.events)
             # physics over [t, t + cycle] with the command of cycle k - latency
             for j in range(robot.substeps):
