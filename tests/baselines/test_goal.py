@@ -67,10 +67,19 @@ def test_dropoff_turn_is_never_overridden() -> None:
 
 
 def test_commit_after_avoid_then_seek_again() -> None:
-    c = ctl(goal=(1.0, 3.0), commit_s=0.5)
+    c = ctl(goal=(1.0, 3.0), clear_turn_s=0.0, commit_s=0.5)
     c.step(obstacle_left(), (0.0, 0.0, 0.0))
     reasons = [c.step(FLOOR, (0.0, 0.0, 0.0)).reason for _ in range(4)]
     assert reasons == ["commit", "commit", "seek", "seek"]
+
+
+def test_clear_turn_keeps_turning_away_then_commits() -> None:
+    c = ctl(goal=(1.0, 3.0), clear_turn_s=0.5, commit_s=0.5)
+    assert c.step(obstacle_left(), (0.0, 0.0, 0.0)).omega < 0  # avoid: turn right
+    cmds = [c.step(FLOOR, (0.0, 0.0, 0.0)) for _ in range(5)]
+    assert [m.reason for m in cmds] == ["clear-turn", "clear-turn", "commit", "commit", "seek"]
+    assert all(m.v == 0.0 and m.omega == pytest.approx(-W_MAX) for m in cmds[:2])
+    assert cmds[2].v == pytest.approx(V_MAX) and cmds[4].omega > 0  # then back to the goal
 
 
 def test_goal_reached_stops() -> None:

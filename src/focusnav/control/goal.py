@@ -10,8 +10,10 @@ this controller adds, on top of the *same* depth-map labels and the robot's odom
    ``"clear"``, the yaw rate becomes a proportional heading law toward the goal,
    ``omega = k * e`` clamped to the paper's +-30 deg/s, and the forward speed is the
    paper's own ``v`` scaled by ``max(cos e, 0)`` (turn in place when the goal is behind).
-   Right after an avoidance manoeuvre the robot first drives on for ``commit_s`` with the
-   paper's command, so it does not swing straight back into what it just avoided.
+   Right after an avoidance manoeuvre the robot keeps turning the same way in place for
+   ``clear_turn_s`` (the cameras' +-20 degree view loses an obstacle while it still lies
+   across the robot's path), then drives on for ``commit_s`` with the paper's command, so
+   it does not swing straight back into what it just avoided.
 3. **Escape when stuck.** If the distance to the goal has not improved by
    ``stall_progress_m`` within ``stall_window_s``, the robot turns in place for a random
    time in ``escape_turn_s`` (direction drawn from ``rng``; turning in place cannot hit a
@@ -20,13 +22,14 @@ this controller adds, on top of the *same* depth-map labels and the robot's odom
 4. **Arrival.** Within ``goal_tolerance_m`` of the goal it stops (reason ``"goal"``).
 
 Reasons on the returned :class:`Command`: those of the paper's controller, plus
-``"seek"`` (heading for the goal), ``"commit"``, ``"escape-turn"``, ``"escape-go"`` and
-``"goal"``.
+``"seek"`` (heading for the goal), ``"clear-turn"``, ``"commit"``, ``"escape-turn"``,
+``"escape-go"`` and ``"goal"``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,9 +52,10 @@ def _wrap(a: float) -> float:
 class _State:
     best_dist: float = math.inf
     best_time: float = 0.0
-    mode: str = "seek"  # seek | commit | escape-turn | escape-go
+    mode: str = "seek"  # seek | clear-turn | commit | escape-turn | escape-go
     mode_until: float = 0.0
     escape_sign: float = 1.0
+    avoid_sign: float = 1.0
     escapes: int = 0
 
 
@@ -72,6 +76,10 @@ class GoalSeekingController:
         Proportional gain of the heading law.
     goal_tolerance_m : float, m
         Distance at which the goal counts as reached.
+    clear_turn_s : float, s
+        After an avoidance manoeuvre ends (the obstacle has left the field of view), keep
+        turning in place the same way for this long: the cameras see only +-20 degrees,
+        so an obstacle that just left the view still lies across the robot's path.
     commit_s : float, s
         Time the robot keeps the paper's command after an avoidance manoeuvre.
     stall_window_s, stall_progress_m : float
@@ -92,7 +100,8 @@ class GoalSeekingController:
         dt: float = 0.25,
         k_heading: float = 1.0,
         goal_tolerance_m: float = 0.25,
-        commit_s: float = 1.0,
+        clear_turn_s: float = 0.5,
+        commit_s: float = 2.0,
         stall_window_s: float = 20.0,
         stall_progress_m: float = 0.3,
         escape_turn_s: tuple[float, float] = (1.0, 6.0),
@@ -115,7 +124,11 @@ class GoalSeekingController:
         ):
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name}: expected a positive number, got {value!r}")
-        for name, value in (("commit_s", commit_s), ("escape_go_s", escape_go_s)):
+        for name, value in (
+            ("clear_turn_s", clear_turn_s),
+            ("commit_s", commit_s),
+            ("escape_go_s", escape_go_s),
+        ):
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name}: expected a number >= 0, got {value!r}")
         lo, hi = (float(v) for v in escape_turn_s)
@@ -131,6 +144,7 @@ class GoalSeekingController:
         self.dt = float(dt)
         self.k_heading = float(k_heading)
         self.goal_tolerance_m = float(goal_tolerance_m)
+        self.clear_turn_s = float(clear_turn_s)
         self.commit_s = float(commit_s)
         self.stall_window_s = float(stall_window_s)
         self.stall_progress_m = float(stall_progress_m)
@@ -146,8 +160,16 @@ class GoalSeekingController:
 
     @property
     def mode(self) -> str:
-        """Current mode: ``seek``, ``commit``, ``escape-turn`` or ``escape-go``."""
+        """Current mode: ``seek``, ``clear-turn``, ``commit``, ``escape-turn`` or ``escape-go``."""
         return self._s.mode
+
+    def bind(self, pose: Callable[[], tuple[float, float, float]]) -> LabelController:
+        """A ``step(labels)`` view of this controller that reads the pose from ``pose()``.
+
+        For loops that only pass labels to their controller (``focusnav.runtime.Pipeline``):
+        ``Pipeline(rig=rig, controller=goal.bind(lambda: (x, y, yaw)))``.
+        """
+        return _Bound(self, pose)
 
     def distance_to_goal(self, pose: tuple[float, float, float]) -> float:
         """Euclidean distance from the pose to the goal, m."""
@@ -199,8 +221,13 @@ class GoalSeekingController:
             s.mode = "seek"
             s.best_dist, s.best_time = dist, now  # a fresh window after an escape
         if base.reason == "avoid":
-            s.mode, s.mode_until = "commit", now + self.dt / 2 + self.commit_s
+            s.avoid_sign = 1.0 if base.omega >= 0 else -1.0
+            s.mode, s.mode_until = "clear-turn", now + self.dt / 2 + self.clear_turn_s
             return base
+        if s.mode == "clear-turn":
+            if now < s.mode_until:
+                return Command(0.0, s.avoid_sign * _OMEGA_MAX, "clear-turn")
+            s.mode, s.mode_until = "commit", now - self.dt / 2 + self.commit_s
         if s.mode == "commit":
             if now < s.mode_until:
                 return Command(base.v, base.omega, "commit")
@@ -209,3 +236,14 @@ class GoalSeekingController:
         omega = max(-_OMEGA_MAX, min(_OMEGA_MAX, self.k_heading * e))
         v = base.v * max(math.cos(e), 0.0)
         return Command(v, omega, "seek")
+
+
+class _Bound:
+    def __init__(
+        self, ctl: GoalSeekingController, pose: Callable[[], tuple[float, float, float]]
+    ) -> None:
+        self.goal_controller = ctl
+        self._pose = pose
+
+    def step(self, labels: NDArray[np.int8]) -> Command:
+        return self.goal_controller.step(labels, self._pose())

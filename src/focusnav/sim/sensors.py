@@ -41,10 +41,12 @@ from focusnav.sim.sonar import SonarReading, SonarRing, cast_rays
 
 __all__ = [
     "SENSORS",
+    "BaselineStep",
     "DffSensor",
     "IdealSensor",
     "Observation",
     "Sensor",
+    "SimHooks",
     "SonarSensor",
     "camera_rays",
     "make_sensor",
@@ -309,3 +311,109 @@ def make_sensor(name: str, *, rig: Rig | None = None, **options: Any) -> Sensor:
         f"sensor: expected one of {', '.join(SENSORS)}, got {name!r}"
         + did_you_mean(str(name), SENSORS)
     )
+
+
+@dataclass(frozen=True)
+class BaselineStep:
+    """A control cycle driven by a baseline sensor (mirrors ``runtime.StepResult``).
+
+    The baselines bypass the camera pipeline and its safety monitor (which checks camera
+    frames they do not have); their commands come straight from the paper's controller
+    (always within the robot's limits).
+    """
+
+    t: float
+    depth: Observation
+    raw: Any
+    command: Any
+    state: str = "ok"
+
+
+class SimHooks:
+    """What ``focusnav.sim.run.simulate`` needs for ``--sensor`` and ``--goal``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Supplies the rig and the robot.
+    sensor : {"dff", "ideal", "sonar"}
+    goal : (x, y) or None
+        Drive to this point with :class:`focusnav.control.goal.GoalSeekingController`.
+    rng : numpy.random.Generator
+        For the goal controller's escape manoeuvres.
+    pose : callable () -> (x, y, yaw)
+        The robot's odometry pose now.
+    """
+
+    def __init__(
+        self,
+        scenario: Any,
+        *,
+        sensor: str = "dff",
+        goal: tuple[float, float] | None = None,
+        rng: np.random.Generator,
+        pose: Any,
+    ) -> None:
+        from focusnav.control._paper import PaperController
+        from focusnav.control.goal import GoalSeekingController
+
+        self.rig: Rig = scenario.rig
+        self.cycle_s = float(scenario.robot.cycle_s)
+        self.name = sensor
+        self.sensor: Sensor | None = None if sensor == "dff" else make_sensor(sensor, rig=self.rig)
+        paper = PaperController(period_s=self.cycle_s, n_labels=max(self.rig.n_cameras, 3))
+        self.goal: GoalSeekingController | None = None
+        self.controller: Any = paper
+        if goal is not None:
+            self.goal = GoalSeekingController(goal, controller=paper, rng=rng, dt=self.cycle_s)
+            self.controller = self.goal.bind(pose)
+        self._time_to_goal: float | None = None
+
+    def pipeline(self, default: Any, given: Any) -> Any:
+        """The camera pipeline to use for ``dff`` (one driving the goal controller if any)."""
+        if self.goal is None:
+            return default
+        if given is not None:
+            raise ConfigError("simulate: goal: cannot drive a caller-supplied pipeline")
+        from focusnav.runtime import Pipeline
+
+        return Pipeline(rig=self.rig, controller=self.controller, measure="sad")
+
+    def step(
+        self,
+        t: float,
+        scene: Scene,
+        pose: tuple[float, float, float],
+        *,
+        rng: np.random.Generator,
+        base_z: float,
+    ) -> BaselineStep:
+        """One cycle of a baseline sensor: observe, then control."""
+        if self.sensor is None:
+            raise RuntimeError("SimHooks.step: the dff sensor runs through the pipeline")
+        obs = self.sensor.observe(scene, pose, rng=rng, base_z=base_z)
+        cmd = self.controller.step(obs.labels)
+        return BaselineStep(t=t, depth=obs, raw=cmd, command=cmd)
+
+    def reached(self, t: float, pose: tuple[float, float, float]) -> bool:
+        """Whether the goal (if any) is reached; remembers the first time."""
+        if self.goal is None:
+            return False
+        if self.goal.distance_to_goal(pose) <= self.goal.goal_tolerance_m:
+            if self._time_to_goal is None:
+                self._time_to_goal = t
+            return True
+        return False
+
+    def metrics(self, pose: tuple[float, float, float]) -> dict[str, Any]:
+        """Metrics to add to the run's: ``sensor`` and, with a goal, ``goal``."""
+        out: dict[str, Any] = {"sensor": self.name}
+        if self.goal is not None:
+            out["goal"] = {
+                "xy": list(self.goal.goal),
+                "reached": self._time_to_goal is not None,
+                "time_to_goal_s": self._time_to_goal,
+                "final_distance_m": round(self.goal.distance_to_goal(pose), 4),
+                "escapes": self.goal.escapes,
+            }
+        return out
