@@ -29,7 +29,14 @@ from focusnav._util import ConfigError, FocusnavError
 from focusnav.sweep._spec import Episode, SweepSpec
 from focusnav.sweep._store import ResultStore, record_for, require
 
-__all__ = ["EpisodeFn", "SweepSummary", "execute_episode", "resolve_episode_fn", "run_sweep"]
+__all__ = [
+    "EpisodeFn",
+    "SweepSummary",
+    "cluster",
+    "execute_episode",
+    "resolve_episode_fn",
+    "run_sweep",
+]
 
 #: An episode function: ``episode_fn(episode) -> metrics dict``.
 EpisodeFn = Callable[[Episode], Mapping[str, Any]]
@@ -134,7 +141,13 @@ def execute_episode(episode: Episode, label: str = "") -> dict[str, Any]:
 
 
 @contextlib.contextmanager
-def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
+def cluster(workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:
+    """A Dask ``Client``: on a new ``LocalCluster`` of ``workers`` processes (1 thread each;
+    default one per core), or connected to the scheduler at ``scheduler``; closed on exit.
+    """
+    _check_workers(workers)
+    if scheduler is not None and workers is not None:
+        raise ConfigError("give either --workers (a LocalCluster) or --scheduler, not both")
     distributed = require("distributed")
     if scheduler is not None:
         if not scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://", "ws://")):
@@ -183,6 +196,7 @@ def run_sweep(
     retry_failed: bool = False,
     progress: bool = True,
     on_record: Callable[[Mapping[str, Any]], None] | None = None,
+    client: Any = None,
 ) -> SweepSummary:
     """Run the episodes of one or more sweeps that are not yet in ``out``'s store.
 
@@ -206,6 +220,9 @@ def run_sweep(
         Show a tqdm progress bar on stderr (episodes done, failures, ETA).
     on_record : callable, optional
         Called in the client with each record after it is written.
+    client : distributed.Client, optional
+        Use this client (and its cluster) instead of making one; ``workers`` and
+        ``scheduler`` must then be ``None``.
 
     Returns
     -------
@@ -267,7 +284,14 @@ def run_sweep(
                 _handle(execute_episode(ep, label))
         else:
             distributed = require("distributed")
-            with _client(workers, scheduler) as client:
+            if client is not None and (workers is not None or scheduler is not None):
+                raise ConfigError("run_sweep: give client, or workers/scheduler, not both")
+            ctx = (
+                contextlib.nullcontext(client)
+                if client is not None
+                else cluster(workers, scheduler)
+            )
+            with ctx as client:
                 by_key = {}
                 futures = []
                 for ep, label in todo:

@@ -39,7 +39,8 @@ ParamValue = bool | int | float | str | tuple[bool | int | float | str, ...]
 #: ``module:function`` of the episode function a sweep runs unless told otherwise.
 DEFAULT_EPISODE_FN = "focusnav.sweep.episodes:simulate_episode"
 
-_KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
+# dotted names, segments may be indexed: rig.height_m, world.floors[0].material
+_KEY_RE = re.compile(r"^[A-Za-z_]\w*(\[\d+\])?(\.[A-Za-z_]\w*(\[\d+\])?)*$")
 _FN_RE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 
 

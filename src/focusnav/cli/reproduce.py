@@ -1,0 +1,104 @@
+"""``focusnav reproduce``: the paper's six experiments at scale, and REPRODUCTION.md."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from typing import Any
+
+from focusnav._util import ConfigError
+
+HELP = "run the paper's experiments for H simulated hours and write REPRODUCTION.md"
+
+DESCRIPTION = """\
+Run the six experiments of the paper (lecture room, doorway, hallway + lounge, outdoor
+arcade, Memorial Court, ring around the roses) for a total of H simulated hours, split over
+seeded episodes, on Dask (the same machinery and result store as `focusnav sweep`, so an
+interrupted run resumes), plus the sensitivity sweeps (floor pattern by camera height,
+pitch and f-number; dropoff detection by rig; textureless floor; plain wall). Then write
+DIR/REPRODUCTION.md: each claim of the paper with ours, a confidence interval and a
+verdict; plots; every failure with the command that replays it; and, where we fall short,
+the camera frames before the event.
+
+Exit code: 0 every claim reproduced (or inconclusive), 1 some claim not reproduced,
+2 bad input."""
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "reproduce",
+        help=HELP,
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--hours", type=float, metavar="H", help="total simulated hours")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N", help="LocalCluster processes")
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="existing Dask cluster")
+    where.add_argument("--serial", action="store_true", help="run in this process, no Dask")
+    p.add_argument(
+        "--episode", type=float, default=600.0, metavar="SECONDS",
+        help="simulated seconds per episode (default 600)",
+    )  # fmt: skip
+    p.add_argument("--no-sensitivity", action="store_true", help="skip the sensitivity sweeps")
+    p.add_argument(
+        "--dropoff-seeds", type=int, default=2, metavar="N",
+        help="seeds per rig in the dropoff sensitivity sweep (default 2; 0 skips it)",
+    )  # fmt: skip
+    p.add_argument(
+        "--dropoff-episode", type=float, default=180.0, metavar="SECONDS",
+        help="episode length of the dropoff sensitivity sweep (default 180)",
+    )  # fmt: skip
+    p.add_argument(
+        "--pictures", type=int, default=1, metavar="N",
+        help="failures replayed and pictured per claim not reproduced (default 1; 0: none)",
+    )  # fmt: skip
+    p.add_argument("--episode-fn", metavar="MODULE:FUNCTION", help=argparse.SUPPRESS)
+    p.add_argument(
+        "--report-only", action="store_true", help="rewrite the report from stored results"
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the verdicts as JSON on stdout")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from focusnav.sweep import DEFAULT_EPISODE_FN
+    from focusnav.sweep._reproduce import reproduce
+
+    if args.hours is None:
+        raise ConfigError("reproduce: missing --hours H")
+    for name in ("dropoff_seeds", "pictures"):
+        if getattr(args, name) < 0:
+            raise ConfigError(
+                f"--{name.replace('_', '-')}: expected >= 0, got {getattr(args, name)}"
+            )
+    command = "focusnav " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else ""
+    if "reproduce" not in command:
+        command = ""
+    summary = reproduce(
+        args.hours,
+        out=args.out,
+        workers=0 if args.serial else args.workers,
+        scheduler=args.scheduler,
+        episode_s=args.episode,
+        sensitivity=not args.no_sensitivity,
+        dropoff_seeds=args.dropoff_seeds,
+        dropoff_episode_s=args.dropoff_episode,
+        pictures=args.pictures,
+        fn=args.episode_fn or DEFAULT_EPISODE_FN,
+        progress=not args.no_progress,
+        command=command,
+        report_only=args.report_only,
+    )
+    verdicts = summary["verdicts"]
+    if args.json:
+        print(json.dumps(summary, indent=2, default=str))
+    else:
+        for v in verdicts:
+            print(f"{v['verdict']:>15}  {v['experiment']}: {v['claim']}", file=sys.stderr)
+        print(f"report: {summary['report']}", file=sys.stderr)
+    return 1 if any(v["verdict"] == "NOT REPRODUCED" for v in verdicts) else 0

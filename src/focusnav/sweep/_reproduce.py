@@ -1,0 +1,239 @@
+"""``focusnav reproduce``: the paper's experiments, the sensitivity sweeps, the report."""
+
+from __future__ import annotations
+
+import contextlib
+import subprocess
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from focusnav.sweep._experiments import evaluate, plan
+from focusnav.sweep._report import (
+    SENSITIVITY_DROPOFF_LABEL,
+    SENSITIVITY_LABEL,
+    SENSITIVITY_WALL_LABEL,
+    collect_failures,
+    picture_requests,
+    write_report,
+)
+from focusnav.sweep._run import SweepSummary, cluster, run_sweep
+from focusnav.sweep._spec import DEFAULT_EPISODE_FN, SweepSpec
+from focusnav.sweep._store import load_results
+
+__all__ = ["ReproductionSummary", "reproduce", "sensitivity_plan"]
+
+FLOOR_FN = "focusnav.sweep.episodes:floor_pattern_episode"
+
+#: The floor-pattern grid: camera height (m) x pitch (deg) x f-number.
+FLOOR_GRID: dict[str, tuple[float, ...]] = {
+    "rig.height_m": (0.6, 0.7, 0.76, 0.82, 0.88, 0.95, 1.1),
+    "rig.pitch_deg": (25.0, 30.0, 35.0, 40.0, 45.0),
+    "rig.f_number": (1.4, 2.8, 5.6),
+}
+
+#: One-at-a-time values around the paper's rig for the closed-loop dropoff sweep.
+DROPOFF_VALUES: dict[str, tuple[float, ...]] = {
+    "rig.height_m": (0.7, 0.95),
+    "rig.pitch_deg": (30.0, 40.0),
+    "rig.f_number": (2.8, 5.6),
+}
+
+
+def sensitivity_plan(
+    *, dropoff_seeds: int = 2, dropoff_episode_s: float = 180.0
+) -> list[SweepSpec]:
+    """The sensitivity sweeps.
+
+    - floor pattern (one frame each) on ``empty-floor`` over :data:`FLOOR_GRID`, plus a
+      textureless (painted) floor on the paper's rig;
+    - closed-loop dropoff detection on ``outdoor-arcade``: the paper's rig and each value
+      of :data:`DROPOFF_VALUES` changed alone, ``dropoff_seeds`` seeds of
+      ``dropoff_episode_s`` each (seeds from 1000, apart from the main experiment's);
+    - a plain painted wall against the default brick wall, 2.5 m ahead on ``empty-floor``.
+    """
+    specs = [
+        SweepSpec(["empty-floor"], [0], 0.25, FLOOR_GRID, fn=FLOOR_FN, label=SENSITIVITY_LABEL),
+        SweepSpec(["empty-floor"], [0], 0.25, {"world.floors[0].material": ["paint"]},
+                  fn=FLOOR_FN, label=SENSITIVITY_LABEL),
+    ]  # fmt: skip
+    seeds = range(1000, 1000 + dropoff_seeds)
+    if dropoff_seeds > 0:
+        specs.append(
+            SweepSpec(["outdoor-arcade"], seeds, dropoff_episode_s, label=SENSITIVITY_DROPOFF_LABEL)
+        )
+        for name, values in DROPOFF_VALUES.items():
+            specs.append(
+                SweepSpec(
+                    ["outdoor-arcade"],
+                    seeds,
+                    dropoff_episode_s,
+                    {name: values},
+                    label=SENSITIVITY_DROPOFF_LABEL,
+                )
+            )
+    specs.append(
+        SweepSpec(
+            ["empty-floor"],
+            [0],
+            60.0,
+            {"world.start": [(5.5, 0.0, 0.0)], "world.walls[1].material": ["paint", "wall_rich"]},
+            label=SENSITIVITY_WALL_LABEL,
+        )
+    )
+    return specs
+
+
+class ReproductionSummary(dict[str, Any]):
+    """What :func:`reproduce` did (a dict: ``report``, ``sweep``, ``verdicts``, ...)."""
+
+
+def _commit() -> str | None:
+    with contextlib.suppress(OSError, subprocess.SubprocessError):
+        r = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5
+        )
+        if r.returncode == 0:
+            return r.stdout.strip()
+    return None
+
+
+def reproduce(
+    hours: float,
+    *,
+    out: str | Path,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    episode_s: float = 600.0,
+    sensitivity: bool = True,
+    dropoff_seeds: int = 2,
+    dropoff_episode_s: float = 180.0,
+    pictures: int = 1,
+    fn: str = DEFAULT_EPISODE_FN,
+    progress: bool = True,
+    command: str = "",
+    report_only: bool = False,
+) -> ReproductionSummary:
+    """Run the paper's experiments (and the sensitivity sweeps) and write the report.
+
+    Parameters
+    ----------
+    hours : float, h
+        Total simulated hours of the six experiments, split by their shares.
+    out : str or Path
+        Output directory: ``results.parquet``, ``REPRODUCTION.md``, plots, pictures.
+    workers, scheduler
+        As for :func:`~focusnav.sweep.run_sweep`.
+    episode_s : float, s
+        Length of one episode of the main experiments.
+    sensitivity : bool
+        Also run the sensitivity sweeps (:func:`sensitivity_plan`).
+    dropoff_seeds, dropoff_episode_s
+        Size of the closed-loop dropoff sensitivity sweep.
+    pictures : int
+        For each claim not reproduced, replay this many of its earliest failures and save
+        the camera strip before the event (0: none).
+    fn : str
+        Episode function of the main experiments (tests use the synthetic one).
+    command : str
+        The command line, shown in the report.
+    report_only : bool
+        Do not run anything: rewrite the report from the stored results.
+
+    Returns
+    -------
+    ReproductionSummary
+    """
+    t0 = time.perf_counter()
+    started = datetime.now(UTC)
+    specs = plan(hours, episode_s=episode_s, fn=fn)
+    if sensitivity:
+        specs += sensitivity_plan(dropoff_seeds=dropoff_seeds, dropoff_episode_s=dropoff_episode_s)
+    outp = Path(out)
+    pics: list[dict[str, Any]] = []
+    summary: SweepSummary | None = None
+    if report_only:
+        df = load_results(outp)
+    else:
+        ctx = cluster(workers, scheduler) if not _serial(workers) else contextlib.nullcontext()
+        with ctx as client:
+            summary = run_sweep(
+                specs,
+                out=outp,
+                client=client,
+                serial=client is None,
+                progress=progress,
+            )
+            df = load_results(outp)
+            if pictures > 0 and fn == DEFAULT_EPISODE_FN:
+                pics = _make_pictures(df, outp, client=client, per_claim=pictures)
+    header = {
+        "command": command or f"focusnav reproduce --hours {hours:g} --out {out}",
+        "date": started.strftime("%Y-%m-%d %H:%M UTC"),
+        "episode_s": f"{episode_s:g} s",
+        "wall_time_s": time.perf_counter() - t0 if not report_only else None,
+    }
+    commit = _commit()
+    if commit:
+        header["commit"] = commit
+    if workers is not None:
+        header["workers"] = workers
+    elif scheduler is not None:
+        header["workers"] = f"cluster at {scheduler}"
+    if report_only:
+        header.pop("wall_time_s")
+    path = write_report(outp, header=header, pictures=pics)
+    main = df[df["label"].isin({s.label for s in plan(hours, episode_s=episode_s)})]
+    verdicts = evaluate(main)
+    return ReproductionSummary(
+        report=str(path),
+        sweep=None if summary is None else summary.as_dict(),
+        verdicts=[v.__dict__ for v in verdicts],
+        wall_time_s=time.perf_counter() - t0,
+    )
+
+
+def _serial(workers: int | None) -> bool:
+    return workers == 0
+
+
+def _make_pictures(df: Any, out: Path, *, client: Any, per_claim: int) -> list[dict[str, Any]]:
+    from focusnav.sweep._experiments import EXPERIMENTS
+    from focusnav.sweep._replay import replay_strip
+
+    main = df[df["label"].isin({ex.key for ex in EXPERIMENTS})]
+    reqs = picture_requests(evaluate(main), collect_failures(main), max_per_claim=per_claim)
+    if not reqs:
+        return []
+    (out / "pictures").mkdir(exist_ok=True)
+    jobs = []
+    for i, r in enumerate(reqs):
+        rel = f"pictures/{i:02d}-{r['label']}-seed{r['seed']}-{r['kind']}.png"
+        # a missed dropoff is replayed to the start of its approach
+        kind = "dropoff_approach" if r["kind"] == "missed_dropoff" else r["kind"]
+        kwargs: dict[str, Any] = {"kind": kind, "cycles": 3}
+        jobs.append(
+            (r, rel, (r["scenario"], r["seed"], r["params"], r["t"], str(out / rel)), kwargs)
+        )
+    results: list[Any] = []
+    if client is None:
+        for _, _, args, kwargs in jobs:
+            try:
+                results.append(replay_strip(*args, **kwargs))
+            except Exception as exc:  # a picture must not sink the report
+                results.append(exc)
+    else:
+        futs = [client.submit(replay_strip, *a, **kw, pure=False) for _, _, a, kw in jobs]
+        for f in futs:
+            try:
+                results.append(f.result())
+            except Exception as exc:
+                results.append(exc)
+    pics = []
+    for (r, rel, _, _), res in zip(jobs, results, strict=True):
+        if isinstance(res, BaseException):
+            pics.append({**r, "png": None, "error": f"{type(res).__name__}: {res}"})
+            continue
+        pics.append({**r, **res, "png": rel})
+    return pics
