@@ -22,6 +22,7 @@ PROG = "focusnav"
 _COMMANDS: list[str] = [
     "depth",
     "sweep",
+    "reproduce",
     "barn",
     "rig",
     "replay",
