@@ -177,6 +177,8 @@ def simulate(
     movie_frames: int = 120,
     on_cycle: Callable[[int, float], None] | None = None,
     recorder: Any = None,
+    sensor: str = "dff",
+    goal: tuple[float, float] | None = None,
 ) -> SimResult:
     """Run a scenario in closed loop and measure it.
 
@@ -213,6 +215,15 @@ def simulate(
         with what the pipeline saw, its StepResult and the robot's pose and speeds
         (e.g. :class:`focusnav.io.SimBagRecorder` for a rosbag2 MCAP of the run).
 
+    sensor : {"dff", "ideal", "sonar"}
+        What the controller reads (:mod:`focusnav.sim.sensors`): ``dff`` (default) renders
+        and runs the pipeline; the ``ideal`` and ``sonar`` baselines compute their labels
+        from the geometry, bypass the camera pipeline and its safety monitor (and camera
+        faults), and render only the frames the report or ``recorder`` keeps.
+    goal : (x, y), m, optional
+        Drive to this point with :class:`focusnav.control.goal.GoalSeekingController`; the
+        run ends when it is reached (``end_reason = "goal"``; metrics gain ``goal``).
+
     Returns
     -------
     SimResult
@@ -234,12 +245,22 @@ def simulate(
     cycle = robot.cycle_s
     n_cycles = max(1, round(T / cycle))
     ss = np.random.SeedSequence(int(seed))
-    people_ss, render_ss, fault_ss = ss.spawn(3)
+    people_ss, render_ss, fault_ss, goal_ss = ss.spawn(4)
     people_rng, render_rng = np.random.default_rng(people_ss), np.random.default_rng(render_ss)
     injector: FaultSource = _build_faults(scenario, faults, np.random.default_rng(fault_ss))
 
     renderer = renderer if renderer is not None else _build_renderer(scenario)
     pipe = _build_pipeline(scenario, pipeline)
+    from focusnav.sim.sensors import SimHooks
+
+    hooks = SimHooks(
+        scenario,
+        sensor=sensor,
+        goal=goal,
+        rng=np.random.default_rng(goal_ss),
+        pose=lambda: (state.x, state.y, state.yaw),  # type: ignore[has-type]
+    )
+    pipe = hooks.pipeline(pipe, pipeline)
     crowd = Crowd(world, rng=people_rng)
     sx, sy, syaw = world.start
     state = RobotState(sx, sy, syaw, base_z=world.floor_height(sx, sy))
@@ -271,19 +292,33 @@ def simulate(
             t = k * cycle
             people = crowd.primitives()
             scene = world.scene(people)
-            render_kw = dict(injector.render_overrides(t))
-            rr = renderer.render(
-                scene,
-                pose=(state.x, state.y, state.yaw),
-                rng=render_rng,
-                base_z=state.base_z,
-                **render_kw,
-            )
-            images = np.asarray(rr.images)
-            digest.update(images.tobytes())
-            frame, stamps = injector.apply(t, images)
-            res = pipe.step(t, frame, stamps=stamps)
-            injector.observe(res)
+            pose0, base0 = (state.x, state.y, state.yaw), state.base_z
+
+            def render_now(scene: Any = scene, pose0: Any = pose0, base0: float = base0) -> Any:
+                return np.asarray(
+                    renderer.render(scene, pose=pose0, rng=render_rng, base_z=base0).images
+                )
+
+            if hooks.sensor is None:
+                render_kw = dict(injector.render_overrides(t))
+                rr = renderer.render(
+                    scene,
+                    pose=(state.x, state.y, state.yaw),
+                    rng=render_rng,
+                    base_z=state.base_z,
+                    **render_kw,
+                )
+                images: Any = np.asarray(rr.images)
+                digest.update(images.tobytes())
+                frame, stamps = injector.apply(t, images)
+                res = pipe.step(t, frame, stamps=stamps)
+                injector.observe(res)
+            else:  # a baseline sensor: no camera pipeline; render only what is kept
+                res = hooks.step(t, scene, pose0, rng=render_rng, base_z=base0)
+                keep = (
+                    recorder is not None or k in snap_at or (movie_every and k % movie_every == 0)
+                )
+                images = frame = render_now() if keep else None
             queue.append(res.command)
             command = queue.pop(0)
             raw_reason = res.raw.reason if res.raw is not None else None
@@ -291,7 +326,7 @@ def simulate(
             rec.cycle(
                 t,
                 state,
-                got_frame=frame is not None,
+                got_frame=frame is not None or hooks.sensor is not None,
                 got_depth=res.depth is not None,
                 reason=raw_reason,
                 pipeline_state=str(res.state),
@@ -331,6 +366,7 @@ def simulate(
             )
             if k in snap_at or new_kinds:
                 firsts |= new_kinds
+                images = render_now() if images is None else images
                 snaps.append(
                     Snapshot(
                         t,
@@ -360,6 +396,9 @@ def simulate(
             if state.fallen:
                 end_reason = "fall"
                 break
+            if hooks.reached(t + cycle, (state.x, state.y, state.yaw)):
+                end_reason = "goal"
+                break
     finally:
         if bar is not None:
             bar.close()
@@ -371,6 +410,7 @@ def simulate(
         "frames_sha256": digest.hexdigest(),
     }
     extra.update(injector.summary())
+    extra.update(hooks.metrics((state.x, state.y, state.yaw)))
     metrics = rec.result(wall_time_s=wall, extra=extra)
     return SimResult(
         scenario=scenario,

@@ -377,7 +377,10 @@ class SimHooks:
             raise ConfigError("simulate: goal: cannot drive a caller-supplied pipeline")
         from focusnav.runtime import Pipeline
 
-        return Pipeline(rig=self.rig, controller=self.controller, measure="sad")
+        # Same rig, measure and safety monitor as the default pipeline; our controller.
+        return Pipeline(
+            rig=self.rig, controller=self.controller, measure="sad", monitor=default.monitor
+        )
 
     def step(
         self,
