@@ -20,6 +20,9 @@ PROG = "focusnav"
 
 # Sub-command modules, in the order ``focusnav --help`` lists them.
 _COMMANDS: list[str] = [
+    "sim",
+    "scenarios",
+    "render",
     "depth",
     "sweep",
     "reproduce",
@@ -72,6 +75,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader went away (e.g. `focusnav rig --json | head`): not an error of ours.
+        # Point stdout at devnull so the interpreter's final flush does not fail again.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover
