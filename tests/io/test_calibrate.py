@@ -162,3 +162,24 @@ def test_replay_passes_the_floor_self_test_with_calibration(
     assert main([*args, "--out", str(tmp_path / "o2"), "--calibration", str(cal)]) == 0
     summary = json.loads((tmp_path / "o2" / "focusnav_summary.json").read_text())
     assert summary["faults"] == [] and "fault" not in summary["states"]
+
+
+def test_depth_cli_takes_the_calibration(
+    tmp_path: Path, floor: list[np.ndarray], capsys: pytest.CaptureFixture[str]
+) -> None:
+    from focusnav.io import save_calibration
+    from focusnav.perception import depth_map
+
+    dim = [np.stack([s[0], (s[1] * 0.8).astype(np.uint8), s[2]]) for s in floor]
+    cal = calibrate_floor(dim)
+    path = save_calibration(cal, tmp_path / "rig.toml")
+    names = []
+    for k in range(3):
+        names.append(str(tmp_path / f"{k}.png"))
+        cv2.imwrite(names[-1], dim[0][k])
+    assert main(["depth", *names, "--calibration", str(path), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)["labels"]
+    want = depth_map(dim[0], normalisation=load_calibration(path).normalisation).labels
+    assert got == want.tolist()
+    assert main(["depth", *names, "--calibration", str(tmp_path / "nope.toml")]) == 2
+    assert "no such file" in capsys.readouterr().err

@@ -143,6 +143,8 @@ def test_live_cli_camera_runs_out(
             "50",
             "--safety",
             str(no_self_test),
+            "--slop",
+            "1.0",  # grab-time pairing is not under test here (a loaded machine)
             "--bag",
             str(tmp_path / "run"),
         ]

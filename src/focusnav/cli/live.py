@@ -67,7 +67,8 @@ def register(subparsers: Any) -> None:
         type=float,
         default=None,
         metavar="S",
-        help="largest spread of grab times in one stack, s (0.02; sweep 0.12)",
+        help="largest spread of grab times in one stack, s (0.02; sweep 0.12); also the "
+        "safety monitor's sync_slop_s when given",
     )
     p.add_argument("--size", metavar="WxH", help="requested frame size, e.g. 640x480")
     p.add_argument("--calibration", metavar="rig.toml", help="calibration from focusnav calibrate")
@@ -163,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
             calibration=args.calibration,
             safety=args.safety,
             measure=args.measure,
-            sync_slop_s=slop if args.sweep is not None else None,
+            sync_slop_s=slop if (args.sweep is not None or args.slop is not None) else None,
         )
         try:
             if args.stdout or not (args.udp or args.bag):
