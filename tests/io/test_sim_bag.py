@@ -57,3 +57,18 @@ def test_simulated_run_bag(tmp_path: Path) -> None:
         np.frombuffer(bytes(dms[0].data), np.uint8).reshape(dms[0].height, dms[0].width)
     )
     assert labels.shape == (5, 8) and labels.min() >= -2 and labels.max() <= 2
+
+
+def test_sim_source_renders_poses_deterministically() -> None:
+    from focusnav.io.simsource import SimSource
+
+    small = {"rig.width_px": 160, "rig.height_px": 120}
+    poses = [(0.0, 0.0, 0.0), (0.5, 0.0, 0.3)]
+    with SimSource("empty-floor", poses=poses, seed=5, overrides=small) as src:
+        a = list(src)
+    with SimSource("empty-floor", poses=poses[:1], seed=5, overrides=small) as src:
+        b = list(src)
+    assert len(a) == 2 and a[0].images.shape == (3, 120, 160) and a[0].images.dtype == np.uint8
+    np.testing.assert_array_equal(a[0].images, b[0].images)  # same seed, same frame
+    np.testing.assert_allclose(a[1].stamps, 0.25)
+    assert a[1].extra["pose"] == (0.5, 0.0, 0.3)

@@ -33,6 +33,7 @@ from focusnav.io.loop import (
     run_live,
 )
 from focusnav.io.replay import ReplaySummary, replay_bag
+from focusnav.io.simsource import SimSource
 from focusnav.io.stack import FrameSource, Stack, StampPairer, bgr_to_grey, bgr_to_planes
 from focusnav.io.sweep import SweepSource, frame_shift_px
 
@@ -53,6 +54,7 @@ __all__ = [
     "NoCameraError",
     "ReplaySummary",
     "SimBagRecorder",
+    "SimSource",
     "Stack",
     "StampPairer",
     "SweepSource",
