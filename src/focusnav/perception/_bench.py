@@ -61,16 +61,27 @@ def opencv_reference(
     return out
 
 
-def _median_ms(fn: Callable[[], Any], repeats: int, warmup: int) -> float:
-    for _ in range(warmup):
-        fn()
-    times = np.empty(repeats)
+def _interleaved_medians(
+    candidates: dict[str, tuple[Callable[[], Any], int]], rounds: int
+) -> dict[str, float]:
+    """Median time (ms) of each candidate, timed in alternating blocks over ``rounds``.
+
+    Alternating the candidates spreads any change of machine load (other processes, CPU
+    frequency) evenly over all of them, so that their ratios stay meaningful.
+    """
     clock = time.perf_counter
-    for i in range(repeats):
-        t0 = clock()
-        fn()
-        times[i] = clock() - t0
-    return float(np.median(times) * 1e3)
+    samples: dict[str, list[float]] = {k: [] for k in candidates}
+    for fn, _ in candidates.values():  # warm-up: caches, lazy imports, page faults
+        for _ in range(3):
+            fn()
+    for _ in range(rounds):
+        for name, (fn, per_round) in candidates.items():
+            out = samples[name]
+            for _ in range(per_round):
+                t0 = clock()
+                fn()
+                out.append(clock() - t0)
+    return {k: float(np.median(v) * 1e3) for k, v in samples.items()}
 
 
 def perception_bench(*, quick: bool = False) -> dict[str, Any]:
@@ -93,8 +104,8 @@ def perception_bench(*, quick: bool = False) -> dict[str, Any]:
     from focusnav.perception._depth import _geometry, depth_map
     from focusnav.perception._example import example_stack
 
-    repeats = 200 if quick else 2000
-    ref_repeats = 30 if quick else 200
+    repeats = 500 if quick else 4000
+    ref_repeats = 50 if quick else 400
     stack, _ = example_stack(shape=(480, 640), seed=0)
     re, ce, _area = _geometry(480, 640, 5, 8)
     ours = depth_map(stack, grid=(5, 8), measure="sad")
@@ -102,20 +113,28 @@ def perception_bench(*, quick: bool = False) -> dict[str, Any]:
         if not np.array_equal(ref(stack, re, ce), ours.sharpness):  # pragma: no cover
             raise RuntimeError(f"{name} reference disagrees with depth_map; benchmark void")
 
+    rounds = 5 if quick else 20
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)  # one core for everybody
     try:
         buf = np.empty_like(stack)
-        t_ours = _median_ms(lambda: depth_map(stack, grid=(5, 8)), repeats, repeats // 10)
-        t_copy = _median_ms(lambda: np.copyto(buf, stack), repeats, repeats // 10)
-        t_np = _median_ms(lambda: numpy_reference(stack, re, ce), ref_repeats, 3)
-        t_cv = _median_ms(lambda: opencv_reference(stack, re, ce), ref_repeats, 3)
+        t = _interleaved_medians(
+            {
+                "ours": (lambda: depth_map(stack, grid=(5, 8)), repeats // rounds),
+                "copy": (lambda: np.copyto(buf, stack), repeats // rounds),
+                "numpy": (lambda: numpy_reference(stack, re, ce), max(ref_repeats // rounds, 1)),
+                "opencv": (lambda: opencv_reference(stack, re, ce), max(ref_repeats // rounds, 1)),
+            },
+            rounds,
+        )
     finally:
         cv2.setNumThreads(threads)
+    t_ours, t_copy, t_np, t_cv = t["ours"], t["copy"], t["numpy"], t["opencv"]
     return {
         "benchmark": "depth_map 640x480x3 uint8, measure sad, grid 5x8, one core",
         "repeats": repeats,
         "reference_repeats": ref_repeats,
+        "rounds": rounds,
         "depth_map_ms": round(t_ours, 5),
         "memcpy_ms": round(t_copy, 5),
         "numpy_reference_ms": round(t_np, 5),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -349,13 +350,13 @@ def _c_kernel() -> Any:
     if _KERNEL is not None:
         return _KERNEL
     try:
-        from focusnav.perception import _sadkernel
+        kernel = importlib.import_module("focusnav.perception._sadkernel")
     except ImportError as exc:  # a source checkout without ``build_ext``
         raise FocusnavError(
             "the C kernel focusnav.perception._sadkernel is not built; install with "
             "'pip install .' (needs a C compiler) or run 'python setup.py build_ext --inplace'"
         ) from exc
-    _KERNEL = _sadkernel
+    _KERNEL = kernel
     return _KERNEL
 
 

@@ -80,6 +80,7 @@ def example_stack(
     shape: tuple[int, int] = (240, 320),
     rig: Rig | None = None,
     gains: tuple[float, ...] | None = None,
+    brightness: float = 1.0,
     noise_sigma: float = 0.8,
     seed: int = 0,
 ) -> tuple[NDArray[np.uint8], NDArray[np.int8]]:
@@ -96,6 +97,8 @@ def example_stack(
         Optics; default the paper's rig (f/1.4, focus 0.4, 1, 2 m).
     gains : tuple of float, optional
         Per-camera gain applied before noise and quantisation (default all 1).
+    brightness : float, default 1.0
+        Scene radiance scale (illumination), the same for every camera.
     noise_sigma : float, DN, default 0.8
         Gaussian read noise.
     seed : int
@@ -119,7 +122,7 @@ def example_stack(
     scale = w / rig.width_px
     rows, cols = depths.shape
     re, ce = region_edges(h, rows), region_edges(w, cols)
-    tex = _texture(shape, rng)
+    tex = brightness * _texture(shape, rng)
     out = np.empty((n, h, w), dtype=np.uint8)
     blur = np.stack([rig.blur_px(depths, k) * scale for k in range(n)])
     truth = (n - 1 - np.argmin(blur, axis=0)).astype(np.int8)

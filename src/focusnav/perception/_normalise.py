@@ -4,8 +4,13 @@ Inter-camera gain mismatch is the largest threat to a sharpness comparison: ever
 scales with the gain (``sad`` linearly), so a camera 10 % hotter than its neighbours wins
 cells it should lose. Defocus does not change the local mean brightness of a scene, so
 the block means of the cameras' images of the same scene must agree; a least-squares fit
-of each camera's block means against the cameras' average gives the affine correction
+of each camera's block means against a reference camera's gives the affine correction
 ``I' = gain * I + offset`` that makes them agree.
+
+Fitting against one camera (not the cameras' average) makes the fit equivariant: if
+every camera's response is changed by its own ``a_k * I + b_k`` (``a_k > 0``), the
+corrected images change only by the reference camera's common ``a * I + b``, which no
+sharpness comparison can see.
 """
 
 from __future__ import annotations
@@ -84,6 +89,7 @@ class GainNormalisation:
         frames: Sequence[Sequence[NDArray[Any]] | NDArray[Any]],
         *,
         block: int = 32,
+        reference: int = 0,
         max_clipped_fraction: float = 0.01,
     ) -> GainNormalisation:
         """Learn the correction from a calibration clip.
@@ -97,6 +103,8 @@ class GainNormalisation:
         block : int, px, default 32
             Side of the square blocks whose means are compared (larger tolerates more
             image shift between the cameras).
+        reference : int, default 0
+            Camera whose response the others are mapped onto (its gain is 1, offset 0).
         max_clipped_fraction : float, default 0.01
             Blocks with more clipped (0 or full-scale) pixels than this in any camera are
             ignored.
@@ -104,7 +112,7 @@ class GainNormalisation:
         Returns
         -------
         GainNormalisation
-            Maps every camera onto the cameras' average response.
+            Maps every camera onto the reference camera's response.
 
         Raises
         ------
@@ -147,7 +155,11 @@ class GainNormalisation:
             means.append(m[:, ok])
         mm = np.concatenate(means, axis=1)
         n = mm.shape[0]
-        ref = mm.mean(axis=0)
+        if isinstance(reference, bool) or not isinstance(reference, int) or not 0 <= reference < n:
+            raise ConfigError(
+                f"reference: expected a camera index in 0..{n - 1}, got {reference!r}"
+            )
+        ref = mm[reference]
         if mm.shape[1] < 3 or np.ptp(ref) <= 1e-6 * max(1.0, float(np.abs(ref).max())):
             raise InputError(
                 "frames: the calibration clip has too little brightness variation (or too "
@@ -156,7 +168,7 @@ class GainNormalisation:
         gain = np.empty(n)
         offset = np.empty(n)
         for k in range(n):
-            gain[k], offset[k] = _robust_line(mm[k], ref)
+            gain[k], offset[k] = (1.0, 0.0) if k == reference else _robust_line(mm[k], ref)
         if not (np.isfinite(gain).all() and (gain > 0).all()):
             raise InputError(
                 f"frames: fitted gains {gain} are not all positive; are the cameras "

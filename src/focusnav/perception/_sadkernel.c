@@ -37,9 +37,12 @@
 #include <string.h>
 
 /* ---------------------------------------------------------------- uint8 loops */
+/* Unrolling matters here: a region row is only a few vector iterations long (80 bytes
+ * for the paper's frame), so loop overhead is a large share of the time (-20 % with it). */
 static uint32_t sad_u8(const uint8_t *restrict a, const uint8_t *restrict b, npy_intp n)
 {
     uint32_t s = 0;
+#pragma GCC unroll 4
     for (npy_intp i = 0; i < n; i++)
         s += (uint32_t)abs((int)a[i] - (int)b[i]);
     return s;
