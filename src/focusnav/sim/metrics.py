@@ -11,10 +11,13 @@ The definitions (also in the README, section "Simulator: worlds, scenarios and m
 ``falls``                 the floor under the robot's centre dropped by more than
                           ``robot.fall_drop_m`` (0.05 m).
 ``dropoff_approaches``    the ray from the robot's centre along its heading hits a dropoff
-                          edge less than :data:`APPROACH_M` beyond the robot's front while it
-                          drives forward; the approach lasts until that distance exceeds
-                          :data:`APPROACH_END_M` (or the robot falls). Its angle is between
-                          the heading and the edge's normal (0 = head-on).
+                          edge of the level it stands on, with no wall or other static solid
+                          in between, less than :data:`APPROACH_M` beyond
+                          the robot's front while it drives forward; the approach lasts
+                          until the nearest such edge is more than :data:`APPROACH_END_M`
+                          ahead (or the robot falls); one approach at a time (a flight of
+                          stairs is one). Its angle is between the heading and the edge's
+                          normal (0 = head-on).
 ``dropoff_detections``    approaches during which the controller chose its dropoff turn
                           (``reason == "dropoff-turn"``) before the robot fell.
 ``false_dropoff_stops``   the controller entering its dropoff turn with no dropoff edge
@@ -141,6 +144,7 @@ class MetricsRecorder:
 
     def __post_init__(self) -> None:
         self.edges = self.world.dropoff_edges()
+        self._solids = [p for p in self.world.primitives if p.kind != "floor"]
         self._contacts: set[tuple[str, int | str]] = set()
         self._approaches: dict[int, _Approach] = {}
         self._closed: list[_Approach] = []
@@ -193,27 +197,49 @@ class MetricsRecorder:
         if self._anchor is None or math.hypot(x - self._anchor[0], y - self._anchor[1]) > STUCK_M:
             self._close_stuck(t)
             self._anchor = (x, y, t)
-        # dropoff approaches
+        # dropoff approaches: one at a time, to the nearest edge ahead on the robot's level
+        # (a flight of stairs is many edges but one approach)
         hx, hy = math.cos(state.yaw), math.sin(state.yaw)
+        ahead, nearest = math.inf, -1
         for k, e in enumerate(self.edges):
-            ahead = _ray_hit(x, y, hx, hy, e) - r
-            if e.signed_offset(x, y) > 0:
-                ahead = math.inf  # already beyond the edge
-            open_ = self._approaches.get(k)
-            if open_ is None:
-                if ahead < APPROACH_M and state.v > 0 and not state.fallen:
-                    cosang = max(-1.0, min(1.0, hx * e.nx + hy * e.ny))
-                    a = _Approach(k, t, math.degrees(math.acos(cosang)))
-                    self._approaches[k] = a
-                    self.events.append(Event(t, "dropoff_approach", x, y, f"{a.angle_deg:.0f} deg"))
-            elif ahead > APPROACH_END_M and not fell:
-                self._closed.append(self._approaches.pop(k))
+            if abs(e.z_m - state.base_z) > 0.03 or e.signed_offset(x, y) > 0:
+                continue  # another level, or already beyond the edge
+            dist = _ray_hit(x, y, hx, hy, e) - r
+            if dist < ahead and (
+                dist > APPROACH_END_M or not self._walled(x, y, hx, hy, dist + r, state)
+            ):
+                ahead, nearest = dist, k
+        if not self._approaches:
+            if ahead < APPROACH_M and state.v > 0 and not state.fallen:
+                e = self.edges[nearest]
+                cosang = max(-1.0, min(1.0, hx * e.nx + hy * e.ny))
+                a = _Approach(nearest, t, math.degrees(math.acos(cosang)))
+                self._approaches[0] = a
+                self.events.append(Event(t, "dropoff_approach", x, y, f"{a.angle_deg:.0f} deg"))
+        elif ahead > APPROACH_END_M and not fell:
+            self._closed.append(self._approaches.pop(0))
         if fell:
             self.events.append(Event(t, "fall", x, y))
             for k in list(self._approaches):
                 a = self._approaches.pop(k)
                 a.fell = True
                 self._closed.append(a)
+
+    def _walled(
+        self, x: float, y: float, hx: float, hy: float, s: float, state: RobotState
+    ) -> bool:
+        """Whether a static solid stands on the ray within ``s`` metres (an edge behind a wall)."""
+        lo, hi = state.base_z + self.robot.step_tolerance_m, state.base_z + self.robot.body_height_m
+        n = max(int(s / 0.05), 1)
+        for p in self._solids:
+            if p.z1 <= lo or p.z0 >= hi:
+                continue
+            if any(
+                p.distance_xy(x + hx * s * i / n, y + hy * s * i / n) == 0.0
+                for i in range(1, n + 1)
+            ):
+                return True
+        return False
 
     def _close_stuck(self, t: float) -> None:
         if self._anchor is not None and t - self._anchor[2] >= STUCK_S:

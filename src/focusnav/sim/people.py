@@ -12,7 +12,8 @@ Behaviours (:data:`focusnav.sim.world.BEHAVIOURS`):
 ``approach``     walks at the robot, stops ``stop_gap_m`` short, waits ``pause_s``, walks
                  to a random waypoint, and comes back.
 ``herd``         walks alongside the robot, 0.9 m ahead and 0.5 m to one side (in view of
-                 the cameras), on the side away from ``goal`` so that the robot turns
+                 the cameras; crowd members draw their own spot, 0.6-1.8 m ahead and
+                 0.5-1.3 m aside), on the side away from ``goal`` so that the robot turns
                  towards the goal; without a goal the side alternates every ~20 s.
 Rings            children holding hands close a circle around the robot and walk around
                  it while the circle's centre follows the robot (ring around the roses).
@@ -47,6 +48,8 @@ class Person:
     phase: str = "go"
     side: float = 1.0
     side_timer_s: float = 20.0
+    ahead_m: float = 0.9
+    lateral_m: float = 0.5
 
     def primitive(self, floor_z: float) -> Cylinder:
         s = self.spec
@@ -107,7 +110,7 @@ class Person:
         elif self.side_timer_s <= 0:
             self.side = -self.side
             self.side_timer_s = float(rng.uniform(15.0, 25.0))
-        ahead, lateral = 0.9, self.side * 0.5
+        ahead, lateral = self.ahead_m, self.side * self.lateral_m
         c, si = math.cos(ryaw), math.sin(ryaw)
         return (rx + c * ahead - si * lateral, ry + si * ahead + c * lateral)
 
@@ -263,7 +266,18 @@ class Crowd:
                     start_s=c.start_s,
                     name=f"crowd{k}[{i}]",
                 )
-                self.people.append(Person(spec, x, y, c.area, side=float(rng.choice([-1.0, 1.0]))))
+                # each herder keeps its own spot beside the robot, so a crowd spreads out
+                self.people.append(
+                    Person(
+                        spec,
+                        x,
+                        y,
+                        c.area,
+                        side=float(rng.choice([-1.0, 1.0])),
+                        ahead_m=float(rng.uniform(0.6, 1.8)),
+                        lateral_m=float(rng.uniform(0.5, 1.3)),
+                    )
+                )
         self.rings = [Ring(r) for r in world.rings]
 
     def step(self, t: float, dt: float, rx: float, ry: float, ryaw: float, rr: float) -> None:

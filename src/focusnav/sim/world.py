@@ -79,7 +79,7 @@ class DropoffEdge:
     """A floor edge with a drop beyond it.
 
     ``(nx, ny)`` is the unit normal pointing from the high side to the low side;
-    ``drop_m`` the height difference (m).
+    ``drop_m`` the height difference (m); ``z_m`` the height of the high side (m).
     """
 
     x0: float
@@ -89,6 +89,7 @@ class DropoffEdge:
     nx: float
     ny: float
     drop_m: float
+    z_m: float = 0.0
 
     def distance(self, px: float, py: float) -> float:
         """Horizontal distance from a point to the segment (m)."""
@@ -274,12 +275,15 @@ class World:
                 run: list[tuple[float, float, float]] = []
 
                 def flush(
-                    run: list[tuple[float, float, float]] = run, nx: float = nx, ny: float = ny
+                    run: list[tuple[float, float, float]] = run,
+                    nx: float = nx,
+                    ny: float = ny,
+                    top: float = b.z1,
                 ) -> None:
                     if len(run) >= 2:
                         (ax, ay, _), (bx, by, _) = run[0], run[-1]
                         drop = min(d for _, _, d in run)
-                        edges.append(DropoffEdge(ax, ay, bx, by, nx, ny, drop))
+                        edges.append(DropoffEdge(ax, ay, bx, by, nx, ny, drop, top))
                     run.clear()
 
                 for i in range(n + 1):

@@ -1,0 +1,122 @@
+"""``focusnav render``: the camera images of one moment of a scenario, and their depth map."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from focusnav._util import ConfigError
+
+HELP = "render the cameras of one moment of a scenario and print its depth map"
+
+DESCRIPTION = """\
+Write camera_0.png ... camera_{n-1}.png (camera_0 focused nearest) as the rig sees the
+scenario from the robot's start pose (or --pose), with the people where they are --t
+seconds into the episode (the robot standing still meanwhile), and print the depth map
+that focusnav.depth_map computes from those images."""
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "render",
+        help=HELP,
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("scenario", metavar="SCENARIO", help="shipped scenario name or .toml file")
+    p.add_argument(
+        "--t",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="moment of the episode for the people (default 0)",
+    )
+    p.add_argument("--pose", metavar="X,Y,YAW_DEG", help="robot pose (default: the start pose)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="episode seed (default 0)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        dest="overrides",
+        help="override a scenario parameter (repeatable), as in focusnav sim",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the PNG files")
+    p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from PIL import Image
+
+    from focusnav import depth_map
+    from focusnav.cli.sim import parse_overrides
+    from focusnav.sim.people import Crowd
+    from focusnav.sim.run import _build_renderer
+    from focusnav.sim.scenarios import load_scenario
+
+    if not (math.isfinite(args.t) and args.t >= 0):
+        raise ConfigError(f"--t: expected seconds >= 0, got {args.t}")
+    if args.seed < 0:
+        raise ConfigError(f"--seed: expected an integer >= 0, got {args.seed}")
+    sc = load_scenario(args.scenario, overrides=parse_overrides(args.overrides))
+    world = sc.world
+    x, y, yaw = world.start
+    if args.pose:
+        try:
+            px, py, pyaw = (float(v) for v in args.pose.split(","))
+        except ValueError:
+            raise ConfigError(f"--pose: expected X,Y,YAW_DEG, got {args.pose!r}") from None
+        x, y, yaw = px, py, math.radians(pyaw)
+    base_z = world.floor_height(x, y)
+    if not math.isfinite(base_z):
+        raise ConfigError(f"--pose: ({x}, {y}) is not over any floor of {sc.name}")
+    # same random streams as `focusnav sim` with this seed
+    people_ss, render_ss, _ = np.random.SeedSequence(args.seed).spawn(3)
+    crowd = Crowd(world, rng=np.random.default_rng(people_ss))
+    dt = sc.robot.cycle_s / sc.robot.substeps
+    for k in range(round(args.t / dt)):
+        crowd.step((k + 1) * dt, dt, x, y, yaw, sc.robot.radius_m)
+    renderer = _build_renderer(sc)
+    rr = renderer.render(
+        world.scene(crowd.primitives()),
+        pose=(x, y, yaw),
+        rng=np.random.default_rng(render_ss),
+        base_z=base_z,
+    )
+    images = np.asarray(rr.images)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    for i, im in enumerate(images):
+        f = out / f"camera_{i}.png"
+        Image.fromarray(np.ascontiguousarray(im)).save(f)
+        files.append(str(f))
+    dm = depth_map(images, grid=sc.rig.grid, measure="sad")
+    result = {
+        "scenario": sc.name,
+        "t": args.t,
+        "pose": [x, y, math.degrees(yaw)],
+        "labels": np.asarray(dm.labels).tolist(),
+        "margin": [
+            [round(float(v), 4) if math.isfinite(v) else None for v in row]
+            for row in np.asarray(dm.margin, dtype=float)
+        ],
+        "focus_m": list(sc.rig.focus_m),
+        "files": files,
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(
+            f"{sc.name} at t = {args.t:g} s from ({x:.2f}, {y:.2f}, {math.degrees(yaw):.0f} deg):"
+        )
+        for row in result["labels"]:
+            print("  " + " ".join({-1: "?", -2: "x"}.get(v, str(v)) for v in row))
+        print(f"images: {out}/camera_0.png ... camera_{len(files) - 1}.png")
+    return 0

@@ -1,0 +1,155 @@
+"""``focusnav sim``: run a scenario in closed loop and write its report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from focusnav._util import ConfigError
+
+HELP = "run a simulated scenario in closed loop at 4 Hz and write its report (the main job)"
+
+DESCRIPTION = """\
+Render the scenario's world through the three defocused cameras, compute the depth map
+with focusnav.depth_map, drive the Nomad 150 with the paper's controller behind the safety
+monitor, and measure what happens (collisions, contacts, falls, dropoff approaches and
+detections, doorway passes, clearance...). Without a SCENARIO it runs empty-floor.
+
+The report folder gets metrics.json, topdown.png (path and events), strip.png (camera
+images and depth maps at a few moments) and run.gif.
+
+Exit code: 0 no collision, contact or fall; 1 the robot collided, touched a person or
+fell; 2 bad input."""
+
+EPILOG = """\
+examples:
+  focusnav sim
+  focusnav sim doorway --duration 60 --seed 3
+  focusnav sim memorial-court --set rig.height=0.70 --set rig.pitch=30 --json
+  focusnav sim hallway-lounge --set world.obstacles[9].enabled=true
+  focusnav sim my-world.toml --out runs/mine
+  focusnav scenarios          # the shipped scenarios"""
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "sim",
+        help=HELP,
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        default=None,
+        metavar="SCENARIO",
+        help="shipped scenario name or a scenario .toml file (default: empty-floor)",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        metavar="SECONDS",
+        help="simulated seconds (default: the scenario's duration_s)",
+    )
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="episode seed (default 0)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        dest="overrides",
+        help="override a rig/robot/sensor/world/safety parameter (repeatable), "
+        "e.g. rig.height_m=0.70, robot.max_speed_m_s=0.2, world.illuminance=0.5",
+    )
+    p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="inject a fault (repeatable), e.g. black:camera=1:at=5 (see focusnav.sim.faults)",
+    )
+    p.add_argument(
+        "--out", metavar="DIR", help="report folder (default: ./focusnav-out/<scenario>-<seed>/)"
+    )
+    p.add_argument("--no-movie", action="store_true", help="skip the animated GIF")
+    p.add_argument(
+        "--bag",
+        metavar="OUT",
+        help="also record the run as a rosbag2 MCAP bag OUT (cameras, depth map, "
+        "/cmd_vel, /odom, /tf; opens in Foxglove)",
+    )
+    p.add_argument("--json", action="store_true", help="print the metrics object on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """``["rig.height_m=0.7", ...]`` -> ``{"rig.height_m": 0.7}`` (values parsed as TOML)."""
+    from focusnav.sim.scenarios import parse_value
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. rig.height_m=0.70")
+        out[key.strip()] = parse_value(value.strip())
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from focusnav.sim.report import write_report
+    from focusnav.sim.run import simulate
+    from focusnav.sim.scenarios import DEFAULT_SCENARIO, load_scenario
+
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"--duration: expected a positive number of seconds, got {args.duration}")
+    if args.seed < 0:
+        raise ConfigError(f"--seed: expected an integer >= 0, got {args.seed}")
+    scenario = load_scenario(
+        args.scenario or DEFAULT_SCENARIO, overrides=parse_overrides(args.overrides)
+    )
+    out = Path(args.out) if args.out else Path("focusnav-out") / f"{scenario.name}-{args.seed}"
+    kw: dict[str, Any] = {}
+    if args.fault:
+        kw["faults"] = list(args.fault)
+    recorder = None
+    if args.bag:
+        from focusnav.io.bags import SimBagRecorder
+
+        recorder = kw["recorder"] = SimBagRecorder(args.bag).open()  # fails early if OUT exists
+    try:
+        result = simulate(
+            scenario,
+            duration_s=args.duration,
+            seed=args.seed,
+            progress=not args.quiet,
+            movie_frames=0 if args.no_movie else 120,
+            **kw,
+        )
+    finally:
+        if recorder is not None:
+            recorder.close()
+            print(f"bag: {args.bag}/ ({recorder.cycles} cycles)", file=sys.stderr)
+    files = write_report(result, out, movie=not args.no_movie)
+    m = result.metrics
+    if args.json:
+        print(json.dumps(m, indent=2))
+    else:
+        print(
+            f"{m['scenario']} seed {m['seed']}: {m['simulated_time_s']:.0f} s simulated in "
+            f"{m['wall_time_s']:.0f} s, {m['distance_m']:.1f} m at {m['mean_speed_m_s']:.3f} m/s; "
+            f"{m['static_collisions']} static collisions, {m['human_contacts']} human contacts, "
+            f"{m['falls']} falls; dropoffs {m['dropoff_detections']}/{m['dropoff_approaches']} "
+            f"detected, {m['false_dropoff_stops']} false stops; "
+            f"{m['doorway_passes']} doorway passes"
+        )
+    print(
+        f"report: {files['metrics'].parent}/ ({', '.join(p.name for p in files.values())})",
+        file=sys.stderr,
+    )
+    unsafe = m["static_collisions"] + m["human_contacts"] + m["falls"]
+    return 1 if unsafe else 0
