@@ -98,8 +98,8 @@ def synthetic_episode(episode: Episode) -> dict[str, Any]:
 
     Parameters of the episode that steer it (all optional):
 
-    - ``synthetic.work_s``: seconds of CPU work (a busy loop), to measure parallel
-      speed-up;
+    - ``synthetic.work_s``: seconds of CPU time spent in a busy loop (process time, so a
+      loaded machine stretches the wall time), to measure parallel speed-up;
     - ``synthetic.sleep_s``: seconds of sleep (wall time without CPU);
     - ``synthetic.fail_seed``: raise ``RuntimeError`` when the seed equals it;
     - ``synthetic.crash_seed``: kill the worker process (``os._exit``) when the seed
@@ -127,7 +127,8 @@ def synthetic_episode(episode: Episode) -> dict[str, Any]:
     t0 = time.perf_counter()
     if sleep_s:
         time.sleep(sleep_s)
-    while time.perf_counter() - t0 < sleep_s + work_s:
+    cpu0 = time.process_time()  # CPU time: a busy machine stretches the wall time
+    while time.process_time() - cpu0 < work_s:
         sum(math.sin(i) for i in range(2000))
     if p.get("synthetic.fail_seed") == episode.seed:
         raise RuntimeError(f"synthetic failure at seed {episode.seed}")
