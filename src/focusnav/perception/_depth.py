@@ -73,6 +73,22 @@ class DepthMap:
         for a in (self.labels, self.sharpness, self.margin):
             a.flags.writeable = False
 
+    @classmethod
+    def _trusted(
+        cls,
+        labels: NDArray[np.int8],
+        sharpness: NDArray[np.float64],
+        margin: NDArray[np.float64],
+        measure: str,
+        grid: tuple[int, int],
+    ) -> DepthMap:
+        """Construct from the C kernel's already read-only arrays (skips ``__init__``)."""
+        obj = object.__new__(cls)
+        obj.__dict__.update(
+            labels=labels, sharpness=sharpness, margin=margin, measure=measure, grid=grid
+        )
+        return obj
+
     @property
     def n_images(self) -> int:
         """Number of images (focus settings) the map was computed from."""
@@ -167,6 +183,18 @@ def _check_dtype(name: str, dtype: np.dtype[Any]) -> None:
         raise InputError(
             f"{name}: unsupported dtype {dtype.name}; expected uint8, uint16, float32 or float64"
         )
+
+
+def _check_stack_array(images: NDArray[Any]) -> None:
+    """The checks of :func:`check_images` for an (n, H, W) array, without making views."""
+    _check_dtype("images", images.dtype)
+    n = images.shape[0]
+    if n < 2:
+        raise InputError(f"images: expected at least 2 images (nearest focus first), got {n}")
+    if n > 127:
+        raise InputError(f"images: at most 127 images fit an int8 label, got {n}")
+    if images.shape[1] == 0 or images.shape[2] == 0:
+        raise InputError(f"images[0]: empty image of shape {images.shape[1:]}")
 
 
 def check_images(images: Any) -> list[NDArray[Any]]:
@@ -288,7 +316,12 @@ def depth_map(
     opts = _check_options(options) if options else _DEFAULTS
     rows, cols = _check_grid(grid)
     measure = _check_measure(measure)
-    stack = check_images(images)
+    stack: NDArray[Any] | list[NDArray[Any]]
+    if isinstance(images, np.ndarray) and images.ndim == 3:
+        _check_stack_array(images)  # no per-image views: this is the hot path
+        stack = images
+    else:
+        stack = check_images(images)
     n = len(stack)
     h, w = stack[0].shape
     re, ce, area = _geometry(h, w, rows, cols)
@@ -301,7 +334,12 @@ def depth_map(
     if normalisation is None and measure in _C_MEASURES and dtype.kind == "u":
         # Fast path: one pass of the C kernel over each image gives both the region sums
         # and the clipped-pixel counts.
-        imgs = [a if a.strides[1] == a.itemsize else np.ascontiguousarray(a) for a in stack]
+        imgs: Any = stack
+        if isinstance(stack, np.ndarray):
+            if stack.strides[2] != stack.itemsize:
+                imgs = np.ascontiguousarray(stack)
+        else:
+            imgs = [a if a.strides[1] == a.itemsize else np.ascontiguousarray(a) for a in stack]
         # v <= dark <=> v <= floor(dark) and v >= sat <=> v >= ceil(sat) for integers.
         dark_i = max(math.floor(dark), -1)
         sat_i = min(math.ceil(sat), int(fs) + 1)
@@ -309,9 +347,9 @@ def depth_map(
         sharp, _clipped, bad = kernel.region_sad(
             imgs, re, ce, _C_MEASURES[measure], dark_i, sat_i, opts["max_clipped_fraction"]
         )
-        floor = _unit_floor(h, w, rows, cols, measure) * opts["noise_sigma"]
-        labels, margin = kernel.classify(sharp, floor, bad, opts["min_margin"])
-        return DepthMap(labels, sharp, margin, measure, (rows, cols))
+        floor = _unit_floor(h, w, rows, cols, measure)
+        labels, margin = kernel.classify(sharp, floor, bad, opts["min_margin"], opts["noise_sigma"])
+        return DepthMap._trusted(labels, sharp, margin, measure, (rows, cols))
 
     sigma = np.full(n, opts["noise_sigma"], dtype=np.float64)
     if normalisation is not None:

@@ -5,8 +5,8 @@
  * region_sad(images, row_edges, col_edges, lag, dark, sat, max_clipped_fraction)
  *     -> (sharpness, clipped, bad)
  *
- *   images     sequence of n 2-D ndarrays, all uint8 or all uint16, same shape, unit
- *              stride along x (any row stride)
+ *   images     (n, H, W) ndarray or sequence of n (H, W) ndarrays, all uint8 or all
+ *              uint16, same shape, unit stride along x (any row and image strides)
  *   row_edges  (rows + 1,) intp ndarray, region row boundaries (0 ... H)
  *   col_edges  (cols + 1,) intp ndarray, region column boundaries (0 ... W)
  *   lag        row lag of the vertical pairs: 1 (sad) or 2 (sad_interlaced)
@@ -255,12 +255,23 @@ static PyObject *region_sad(PyObject *self, PyObject *args)
         return NULL;
     }
 
-    PyObject *seq = PySequence_Fast(seq_in, "region_sad: images must be a sequence");
-    if (seq == NULL) return NULL;
-    const Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
-    PyObject **items = PySequence_Fast_ITEMS(seq);
+    /* Either an (n, H, W) array (no per-image Python objects at all) or a sequence of
+     * (H, W) arrays. */
+    PyObject *seq = NULL;
+    PyObject **items = NULL;
+    PyArrayObject *arr3 = NULL;
+    Py_ssize_t n;
+    if (PyArray_Check(seq_in) && PyArray_NDIM((PyArrayObject *)seq_in) == 3) {
+        arr3 = (PyArrayObject *)seq_in;
+        n = PyArray_DIM(arr3, 0);
+    } else {
+        seq = PySequence_Fast(seq_in, "region_sad: images must be a sequence or (n, H, W) array");
+        if (seq == NULL) return NULL;
+        n = PySequence_Fast_GET_SIZE(seq);
+        items = PySequence_Fast_ITEMS(seq);
+    }
     if (n < 1) {
-        Py_DECREF(seq);
+        Py_XDECREF(seq);
         PyErr_SetString(PyExc_ValueError, "region_sad: no images");
         return NULL;
     }
@@ -269,12 +280,24 @@ static PyObject *region_sad(PyObject *self, PyObject *args)
     if (ims == NULL || acc == NULL) {
         free(ims);
         free(acc);
-        Py_DECREF(seq);
+        Py_XDECREF(seq);
         return PyErr_NoMemory();
     }
     int type = -1;
     npy_intp h = 0, w = 0;
-    for (Py_ssize_t k = 0; k < n; k++) {
+    if (arr3 != NULL) {
+        type = PyArray_TYPE(arr3);
+        h = PyArray_DIM(arr3, 1);
+        w = PyArray_DIM(arr3, 2);
+        if ((type != NPY_UINT8 && type != NPY_UINT16) ||
+            PyArray_STRIDE(arr3, 2) != PyArray_ITEMSIZE(arr3))
+            goto bad_image;
+        for (Py_ssize_t k = 0; k < n; k++) {
+            ims[k].base = (const char *)PyArray_DATA(arr3) + k * PyArray_STRIDE(arr3, 0);
+            ims[k].row_stride = PyArray_STRIDE(arr3, 1);
+        }
+    }
+    for (Py_ssize_t k = 0; arr3 == NULL && k < n; k++) {
         PyObject *o = items[k];
         if (!PyArray_Check(o)) goto bad_image;
         PyArrayObject *a = (PyArrayObject *)o;
@@ -336,7 +359,8 @@ static PyObject *region_sad(PyObject *self, PyObject *args)
     Py_END_ALLOW_THREADS
     free(ims);
     free(acc);
-    Py_DECREF(seq);
+    Py_XDECREF(seq);
+    PyArray_CLEARFLAGS(sharp, NPY_ARRAY_WRITEABLE); /* becomes DepthMap.sharpness */
     return Py_BuildValue("NNN", (PyObject *)sharp, (PyObject *)clip, (PyObject *)bad);
 
 bad_image:
@@ -346,18 +370,19 @@ bad_image:
 fail:
     free(ims);
     free(acc);
-    Py_DECREF(seq);
+    Py_XDECREF(seq);
     return NULL;
 }
 
-/* classify(sharpness, floor, bad, min_margin) -> (labels, margin) */
+/* classify(sharpness, floor, bad, min_margin[, floor_scale]) -> (labels, margin)
+ * A cell's floor for image k is floor_scale * floor[k] (floor broadcast over k if 2-D). */
 static PyObject *classify(PyObject *self, PyObject *args)
 {
     (void)self;
     PyArrayObject *sh, *fl, *bd;
-    double min_margin;
-    if (!PyArg_ParseTuple(args, "O!O!O!d", &PyArray_Type, &sh, &PyArray_Type, &fl,
-                          &PyArray_Type, &bd, &min_margin))
+    double min_margin, scale = 1.0;
+    if (!PyArg_ParseTuple(args, "O!O!O!d|d", &PyArray_Type, &sh, &PyArray_Type, &fl,
+                          &PyArray_Type, &bd, &min_margin, &scale))
         return NULL;
     if (PyArray_NDIM(sh) != 3 || PyArray_TYPE(sh) != NPY_FLOAT64 ||
         !PyArray_IS_C_CONTIGUOUS(sh)) {
@@ -400,7 +425,7 @@ static PyObject *classify(PyObject *self, PyObject *args)
         for (npy_intp k = 0; k < n; k++) {
             const double v = s[k * cells + i];
             if (!(v - v == 0.0)) invalid = 1; /* nan or +-inf */
-            if (!(v < f[k * fstep + i])) all_below = 0;
+            if (!(v < scale * f[k * fstep + i])) all_below = 0;
             if (v > best) {
                 runner = best;
                 best = v;
@@ -418,6 +443,9 @@ static PyObject *classify(PyObject *self, PyObject *args)
         mp[i] = m;
         lp[i] = (all_below || !(m >= min_margin)) ? (int8_t)-1 : (int8_t)(n - 1 - win);
     }
+    /* Read-only: they become DepthMap.labels and .margin. */
+    PyArray_CLEARFLAGS(lab, NPY_ARRAY_WRITEABLE);
+    PyArray_CLEARFLAGS(mar, NPY_ARRAY_WRITEABLE);
     return Py_BuildValue("NN", (PyObject *)lab, (PyObject *)mar);
 }
 
