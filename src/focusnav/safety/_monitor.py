@@ -44,6 +44,9 @@ __all__ = ["FAULT_KINDS", "Decision", "SafetyEvent", "SafetyMonitor", "State", "
 
 State = Literal["ok", "obstacle_stop", "fault"]
 
+#: How many events :attr:`SafetyMonitor.log` keeps.
+LOG_LENGTH = 1000
+
 #: Every kind of latching fault the monitor raises, with what it means.
 FAULT_KINDS: dict[str, str] = {
     "frame_timeout": "no stack arrived within frame_timeout_s",
@@ -217,7 +220,7 @@ class SafetyMonitor:
                     f"(top to bottom), got {floor!r}"
                 )
         self.expected_floor = floor
-        self._log: list[SafetyEvent] = []
+        self._log: deque[SafetyEvent] = deque(maxlen=LOG_LENGTH)
         self._full_reset()
 
     # ------------------------------------------------------------------ state
@@ -270,7 +273,8 @@ class SafetyMonitor:
 
     @property
     def log(self) -> tuple[SafetyEvent, ...]:
-        """Every fault and stop event since construction (kept across resets)."""
+        """The last :data:`LOG_LENGTH` fault and stop events (kept across resets; bounded so a
+        long-running loop does not grow)."""
         return tuple(self._log)
 
     @property

@@ -73,13 +73,20 @@ DETECTORS: dict[str, frozenset[str]] = {
     "saturate": frozenset({"saturated", "brightness_mismatch"}),
     "obstruct": frozenset({"brightness_mismatch", "sharpness_collapse", "dark"}),
     "gain": frozenset(
-        {"brightness_mismatch", "sharpness_collapse", "floor_anomaly", "floor_self_test"}
+        {
+            "brightness_mismatch",
+            "sharpness_collapse",
+            "floor_anomaly",
+            "floor_self_test",
+            "saturated",
+            "dark",
+        }
     ),
     "defocus": frozenset({"floor_self_test", "floor_anomaly", "sharpness_collapse"}),
     "desync": frozenset({"desync"}),
     "nan": frozenset({"nonfinite"}),
     "drop": frozenset({"frame_timeout"}),
-    "delay": frozenset({"latency"}),
+    "delay": frozenset({"latency", "stale", "frame_timeout"}),
 }
 
 #: Kinds that hit one camera (``camera`` defaults to 0); the others hit the whole stack.
