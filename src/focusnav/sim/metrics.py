@@ -63,13 +63,14 @@ STUCK_M = 0.1
 STUCK_S = 5.0
 DANGER_M = 0.2
 DROPOFF_REASON = "dropoff-turn"
+MAX_SAFETY_EVENTS = 50
 
 
 @dataclass(frozen=True)
 class Event:
     """Something that happened: ``kind`` in ``static_collision``, ``human_contact``,
     ``fall``, ``dropoff_approach``, ``dropoff_detection``, ``false_dropoff_stop``,
-    ``doorway_pass``."""
+    ``doorway_pass``, ``safety`` (a fault or stop raised by the safety monitor)."""
 
     t: float
     kind: str
@@ -141,6 +142,7 @@ class MetricsRecorder:
     depth_frames: int = 0
     states: dict[str, int] = field(default_factory=dict)
     reasons: dict[str, int] = field(default_factory=dict)
+    safety_counts: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.edges = self.world.dropoff_edges()
@@ -255,8 +257,18 @@ class MetricsRecorder:
         got_depth: bool,
         reason: str | None,
         pipeline_state: str,
+        safety_events: tuple[str, ...] = (),
     ) -> None:
-        """Account for one control cycle at time ``t``: the pipeline's outcome."""
+        """Account for one control cycle at time ``t``: the pipeline's outcome.
+
+        ``safety_events`` (the pipeline's ``"kind: message"`` strings) are counted by kind
+        and the first :data:`MAX_SAFETY_EVENTS` kept as events of kind ``safety``.
+        """
+        for text in safety_events:
+            kind = str(text).split(":", 1)[0].strip()
+            self.safety_counts[kind] = self.safety_counts.get(kind, 0) + 1
+            if sum(self.safety_counts.values()) <= MAX_SAFETY_EVENTS:
+                self.events.append(Event(t, "safety", state.x, state.y, str(text)))
         self.frames += int(got_frame)
         self.depth_frames += int(got_depth)
         self.states[pipeline_state] = self.states.get(pipeline_state, 0) + 1
@@ -349,6 +361,7 @@ class MetricsRecorder:
             "false_dropoff_stops_per_h": per_h(self._false_stops),
             "pipeline_states": dict(sorted(self.states.items())),
             "controller_reasons": dict(sorted(self.reasons.items())),
+            "safety_events": dict(sorted(self.safety_counts.items())),
         }
         if extra:
             out.update(extra)

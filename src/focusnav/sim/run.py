@@ -330,6 +330,7 @@ def simulate(
                 got_depth=res.depth is not None,
                 reason=raw_reason,
                 pipeline_state=str(res.state),
+                safety_events=tuple(getattr(res, "events", ())),
             )
             path[k] = (t, state.x, state.y, state.yaw, state.v, state.omega, state.base_z)
             if recorder is not None:

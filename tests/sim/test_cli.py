@@ -1,0 +1,97 @@
+"""``focusnav sim``, ``focusnav render`` and ``focusnav scenarios`` end to end (small images)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from PIL import Image
+
+from focusnav.cli import main
+
+SMALL = ["--set", "rig.width_px=160", "--set", "rig.height_px=120"]
+
+
+def test_scenarios_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["scenarios", "--json"]) == 0
+    items = json.loads(capsys.readouterr().out)
+    assert {"name", "description"} <= set(items[0])
+    assert "empty-floor" in [i["name"] for i in items]
+
+
+KEYS = [
+    "scenario",
+    "seed",
+    "simulated_time_s",
+    "distance_m",
+    "mean_speed_m_s",
+    "static_collisions",
+    "human_contacts",
+    "falls",
+    "dropoff_approaches",
+    "dropoff_detections",
+    "false_dropoff_stops",
+    "doorway_passes",
+    "time_stuck_s",
+    "min_clearance_m",
+    "time_in_danger_s",
+    "frames",
+    "wall_time_s",
+    "vision_frame_rate_hz",
+]
+
+
+def test_sim_writes_the_report_and_prints_metrics(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "rep"
+    rc = main(
+        [
+            "sim",
+            "doorway",
+            "--duration",
+            "2",
+            "--seed",
+            "4",
+            *SMALL,
+            "--out",
+            str(out),
+            "--json",
+            "--quiet",
+        ]
+    )
+    assert rc in (0, 1)
+    cap = capsys.readouterr()
+    m = json.loads(cap.out)
+    assert all(k in m for k in KEYS)
+    assert m["scenario"] == "doorway" and m["seed"] == 4 and m["frames"] == 8
+    assert str(out) in cap.err
+    saved = json.loads((out / "metrics.json").read_text())
+    assert saved["frames_sha256"] == m["frames_sha256"] and "events" in saved
+    for name in ("topdown.png", "strip.png", "run.gif"):
+        with Image.open(out / name) as im:
+            assert im.size[0] > 100 and im.size[1] > 100
+
+
+def test_sim_bad_input_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sim", "lectur-room"]) == 2
+    assert "did you mean 'lecture-room'" in capsys.readouterr().err
+    assert main(["sim", "doorway", "--set", "rig.pich=30"]) == 2
+    assert "did you mean 'pitch_deg'" in capsys.readouterr().err
+    assert main(["sim", "doorway", "--set", "novalue"]) == 2
+    assert main(["sim", "doorway", "--duration", "-1"]) == 2
+
+
+def test_render_writes_cameras_and_prints_labels(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc = main(["render", "lecture-room", "--t", "1.0", *SMALL, "--out", str(tmp_path), "--json"])
+    assert rc == 0
+    res = json.loads(capsys.readouterr().out)
+    labels = res["labels"]
+    assert len(labels) == 5 and all(len(r) == 8 for r in labels)
+    assert all(v in (-2, -1, 0, 1, 2) for r in labels for v in r)
+    for i in range(3):
+        with Image.open(tmp_path / f"camera_{i}.png") as im:
+            assert im.size == (160, 120) and im.mode == "L"

@@ -1,0 +1,199 @@
+"""The closed loop: latency, collisions and falls end to end, honesty, determinism."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pytest
+
+from focusnav import ConfigError
+from focusnav.control import Command
+from focusnav.rig import Rig
+from focusnav.sim.robot import Nomad150
+from focusnav.sim.run import simulate
+from focusnav.sim.scenarios import Scenario
+from focusnav.sim.world import WorldBuilder
+
+SMALL = {"rig.width_px": 160, "rig.height_px": 120}
+
+
+@dataclass
+class _Render:
+    images: np.ndarray
+    depth: np.ndarray
+
+
+class FakeRenderer:
+    """Records what it was asked to render; images carry the robot's x in their pixels."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[float, float, float]] = []
+        self.scenes: list[Any] = []
+
+    def render(self, scene, pose, *, rng, base_z=0.0, **kw):
+        self.calls.append(tuple(pose))
+        self.scenes.append(scene)
+        img = rng.integers(0, 255, size=(3, 12, 16), dtype=np.uint8)
+        return _Render(img, np.ones((3, 12, 16), np.float32))
+
+
+@dataclass
+class _Step:
+    t: float
+    depth: Any
+    raw: Command | None
+    command: Command
+    state: str
+    events: tuple[str, ...] = ()
+
+
+class ScriptedPipeline:
+    """Returns ``script(k)`` as the command of cycle k and keeps the images it saw."""
+
+    def __init__(self, script) -> None:
+        self.script = script
+        self.seen: list[np.ndarray] = []
+
+    def step(self, t, images, *, stamps=None):
+        k = len(self.seen)
+        self.seen.append(None if images is None else np.array(images))
+        cmd = self.script(k)
+        return _Step(t, None, cmd, cmd, "ok")
+
+
+def _scenario(world, robot=None, duration=5.0) -> Scenario:
+    return Scenario(
+        name="test",
+        description="",
+        world=world,
+        rig=Rig(),
+        robot=robot or Nomad150(),
+        duration_s=duration,
+    )
+
+
+def _corridor(**kw):
+    b = WorldBuilder(bounds=(-1, -2, 10, 2)).floor((-1, -2, 10, 2))
+    return b
+
+
+def test_one_cycle_of_latency() -> None:
+    sc = _scenario(_corridor().build(), duration=1.0)
+    pipe = ScriptedPipeline(lambda k: Command(0.3048, 0.0, "clear"))
+    r = simulate(sc, seed=0, pipeline=pipe, renderer=FakeRenderer(), movie_frames=0)
+    # cycle 0 actuates the start-up zero command; motion begins in cycle 1
+    assert r.path[1, 1] == 0.0
+    assert r.path[2, 1] > 0.0
+    assert r.path[2, 4] == pytest.approx(0.6 * 0.25)  # accelerating at max_accel_m_s2
+
+
+def test_the_pipeline_sees_exactly_the_rendered_images() -> None:
+    sc = _scenario(_corridor().build(), duration=1.0)
+    ren = FakeRenderer()
+    pipe = ScriptedPipeline(lambda k: Command(0.2, 0.1, "clear"))
+    simulate(sc, seed=3, pipeline=pipe, renderer=ren, movie_frames=0)
+    rng = np.random.default_rng(np.random.SeedSequence(3).spawn(2)[1])
+    for seen in pipe.seen:
+        expect = rng.integers(0, 255, size=(3, 12, 16), dtype=np.uint8)
+        np.testing.assert_array_equal(seen, expect)
+    # each frame is rendered from the robot's pose at that cycle
+    assert len(ren.calls) == 4 and ren.calls[0] == (0.0, 0.0, 0.0)
+
+
+def test_driving_into_a_wall_is_one_collision_and_the_robot_stops_there() -> None:
+    w = _corridor().wall((3, -2), (3, 2)).build()
+    sc = _scenario(w, duration=20.0)
+    r = simulate(
+        sc,
+        seed=0,
+        pipeline=ScriptedPipeline(lambda k: Command(0.3, 0.0, "clear")),
+        renderer=FakeRenderer(),
+        movie_frames=0,
+    )
+    m = r.metrics
+    assert m["static_collisions"] == 1
+    assert r.path[-1, 1] == pytest.approx(3.0 - 0.05 - 0.2413, abs=1e-3)
+    assert m["min_clearance_m"] == pytest.approx(0.0, abs=1e-3)
+    assert m["time_stuck_s"] > 5.0
+
+
+def test_driving_off_a_dropoff_ends_the_run_with_a_fall_and_an_undetected_approach() -> None:
+    w = (
+        WorldBuilder(bounds=(-1, -2, 10, 2))
+        .floor((-1, -2, 3, 2))
+        .floor((3, -2, 10, 2), z=-0.5)
+        .build()
+    )
+    sc = _scenario(w, duration=30.0)
+    r = simulate(
+        sc,
+        seed=0,
+        pipeline=ScriptedPipeline(lambda k: Command(0.3, 0.0, "clear")),
+        renderer=FakeRenderer(),
+        movie_frames=0,
+    )
+    m = r.metrics
+    assert m["falls"] == 1 and m["end_reason"] == "fall"
+    assert m["dropoff_approaches"] == 1 and m["dropoff_detections"] == 0
+    assert m["simulated_time_s"] < 30.0
+
+
+def test_a_dropoff_turn_before_the_edge_is_a_detection() -> None:
+    w = (
+        WorldBuilder(bounds=(-1, -2, 10, 2))
+        .floor((-1, -2, 3, 2))
+        .floor((3, -2, 10, 2), z=-0.5)
+        .build()
+    )
+    sc = _scenario(w, duration=20.0)
+
+    def script(k: int) -> Command:
+        # drive 6 s, then the dropoff turn (in place) for the rest
+        return Command(0.3, 0.0, "clear") if k < 24 else Command(0.0, 0.5, "dropoff-turn")
+
+    r = simulate(
+        sc, seed=0, pipeline=ScriptedPipeline(script), renderer=FakeRenderer(), movie_frames=0
+    )
+    m = r.metrics
+    assert m["falls"] == 0
+    assert m["dropoff_approaches"] == 1 and m["dropoff_detections"] == 1
+    assert m["false_dropoff_stops"] == 0
+
+
+def test_bad_arguments_are_named() -> None:
+    sc = _scenario(_corridor().build())
+    with pytest.raises(ConfigError, match="seed"):
+        simulate(
+            sc,
+            seed=-1,
+            pipeline=ScriptedPipeline(lambda k: Command(0, 0, "clear")),
+            renderer=FakeRenderer(),
+        )
+    with pytest.raises(ConfigError, match="duration_s"):
+        simulate(
+            sc,
+            duration_s=0.0,
+            pipeline=ScriptedPipeline(lambda k: Command(0, 0, "clear")),
+            renderer=FakeRenderer(),
+        )
+    with pytest.raises(ConfigError, match="did you mean 'doorway'"):
+        simulate("doorwya")
+
+
+@pytest.mark.slow
+def test_real_loop_is_deterministic_in_the_seed() -> None:
+    """Rendered frames and metrics: same seed identical, another seed different (160x120)."""
+    runs = [
+        simulate("ring-around-the-roses", duration_s=1.5, seed=s, overrides=SMALL, movie_frames=0)
+        for s in (7, 7, 8)
+    ]
+    a, b, c = runs
+    assert a.frames_sha256 == b.frames_sha256
+    strip = lambda m: {k: v for k, v in m.items() if k not in ("wall_time_s", "sim_speed_x")}  # noqa: E731
+    assert strip(a.metrics) == strip(b.metrics)
+    assert a.frames_sha256 != c.frames_sha256
+    assert a.metrics["frames"] == 6 and a.metrics["scenario"] == "ring-around-the-roses"
+    assert math.isfinite(a.metrics["distance_m"])

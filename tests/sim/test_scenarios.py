@@ -1,0 +1,137 @@
+"""Shipped scenarios: each loads, carries the paper's figures, and overrides work."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from focusnav import ConfigError
+from focusnav.sim.scenarios import apply_overrides, list_scenarios, load_scenario, parse_value
+
+NAMES = [
+    "doorway",
+    "empty-floor",
+    "hallway-lounge",
+    "lecture-room",
+    "memorial-court",
+    "outdoor-arcade",
+    "ring-around-the-roses",
+]
+
+
+def test_the_paper_experiments_are_all_shipped() -> None:
+    items = list_scenarios()
+    assert [i["name"] for i in items] == NAMES
+    assert all(i["description"] and "\n" not in i["description"] for i in items)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_each_scenario_loads_with_the_robot_on_a_floor(name: str) -> None:
+    sc = load_scenario(name)
+    x, y, _ = sc.world.start
+    assert math.isfinite(sc.world.floor_height(x, y))
+    assert sc.duration_s > 0 and sc.rig.n_cameras == 3
+    # the robot does not start inside anything
+    assert all(p.distance_xy(x, y) > sc.robot.radius_m for p in sc.world.obstacles)
+
+
+def test_doorway_is_33_inches() -> None:
+    (d,) = load_scenario("doorway").world.doorways
+    assert d.width_m == pytest.approx(0.838)
+
+
+def test_outdoor_arcade_has_7_inch_steps_bright_light_and_nd_filter() -> None:
+    sc = load_scenario("outdoor-arcade")
+    edges = sc.world.dropoff_edges()
+    assert edges and all(e.drop_m == pytest.approx(0.178) for e in edges)
+    assert sc.world.illuminance >= 10 and sc.sensor[
+        "exposure_dn"
+    ] * sc.world.illuminance == pytest.approx(200)
+    assert any(f.material.texture == "tiles" for f in sc.world.floors)
+
+
+def test_memorial_court_dropoff_stairs_up_and_a_crowd() -> None:
+    w = load_scenario("memorial-court").world
+    drops = [e for e in w.dropoff_edges() if e.z_m == 0.0]
+    assert len(drops) == 1 and drops[0].drop_m == pytest.approx(1.0)
+    assert w.floor_height(10, 17) == pytest.approx(0.9)  # the terrace up the stairs
+    assert sum(c.count for c in w.crowds) >= 20
+    assert any(c.goal is not None for c in w.crowds)
+
+
+def test_ring_and_hallway_people() -> None:
+    assert load_scenario("ring-around-the-roses").world.rings
+    w = load_scenario("hallway-lounge").world
+    assert any(p.behaviour == "herd" for p in w.people)
+    assert len(w.doorways) == 1
+    assert {round(e.z_m, 3) for e in w.dropoff_edges()} >= {0.0}
+
+
+def test_overrides_with_aliases_and_lists() -> None:
+    sc = load_scenario(
+        "doorway",
+        overrides={
+            "rig.height": 0.70,
+            "rig.f_number": 2.8,
+            "rig.focus": [0.5, 1.0, 2.0],
+            "robot.max_speed_m_s": 0.2,
+            "world.illuminance": 0.5,
+        },
+    )
+    assert sc.rig.height_m == 0.70 and sc.rig.f_number == 2.8 and sc.rig.focus_m == (0.5, 1.0, 2.0)
+    assert sc.robot.max_speed_m_s == 0.2 and sc.world.illuminance == 0.5
+
+
+def test_indexed_override_reaches_into_arrays() -> None:
+    base = load_scenario("hallway-lounge")
+    on = load_scenario("hallway-lounge", overrides={"world.obstacles[9].enabled": True})
+    assert len(on.world.primitives) == len(base.world.primitives) + 5  # top and four legs
+
+
+@pytest.mark.parametrize(
+    ("key", "message"),
+    [
+        ("rig.heigth", r"rig has no parameter 'heigth'; did you mean 'height_m'"),
+        ("robot.max_sped", r"did you mean 'max_speed_m_s'"),
+        ("rgi.height_m", r"unknown section 'rgi'; did you mean 'rig'"),
+        ("world.illuminence", r"world\.illuminence: unknown key; did you mean 'illuminance'"),
+        ("world.walls[99].height", r"world\.walls\[99\]: index out of range"),
+    ],
+)
+def test_bad_overrides_are_named(key: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_scenario("doorway", overrides={key: 1.0})
+
+
+def test_bad_values_name_the_file_and_key(tmp_path: Path) -> None:
+    src = (
+        Path(__file__).resolve().parents[2]
+        / "src"
+        / "focusnav"
+        / "sim"
+        / "scenarios"
+        / "doorway.toml"
+    )
+    text = src.read_text().replace("thickness = 0.12", "thickness = -0.12")
+    f = tmp_path / "mine.toml"
+    f.write_text(text)
+    with pytest.raises(
+        ConfigError, match=r"mine\.toml: world\.walls\[0\]\.thickness: expected a positive"
+    ):
+        load_scenario(f)
+    f.write_text("name = 'x'\n[world\n")
+    with pytest.raises(ConfigError, match=r"mine\.toml: .*line 2"):
+        load_scenario(f)
+
+
+def test_parse_value() -> None:
+    assert parse_value("0.7") == 0.7 and parse_value("true") is True
+    assert parse_value("[0.4, 1, 2]") == [0.4, 1, 2] and parse_value("carpet") == "carpet"
+
+
+def test_apply_overrides_does_not_touch_its_input() -> None:
+    data = {"name": "x", "world": {"bounds": [0, 0, 1, 1]}}
+    out = apply_overrides(data, {"world.illuminance": 2.0})
+    assert "illuminance" not in data["world"] and out["world"]["illuminance"] == 2.0
