@@ -209,3 +209,48 @@ def test_reproduce_report_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert "focusnav sim lecture-room --seed 99 --duration 44" in text
     assert "| lecture-room | all obstacles detected |" in text
     assert "NOT REPRODUCED" in text and "Where we fall short" in text
+
+
+def test_sensitivity_sections(tmp_path: Path) -> None:
+    from focusnav.sweep._report import (
+        SENSITIVITY_DROPOFF_LABEL,
+        SENSITIVITY_LABEL,
+        SENSITIVITY_WALL_LABEL,
+        write_report,
+    )
+
+    store = ResultStore(tmp_path)
+    fn = "focusnav.sweep.episodes:floor_pattern_episode"
+    cases = [((("rig.height_m", 0.82),), "FFFMM", "FFFMM", 0.82),
+             ((("rig.height_m", 0.7),), "FFMMM", "FFMMM", 0.7),
+             ((("world.floors[0].material", "paint"),), "?????", "FFFMM", 0.82)]  # fmt: skip
+    for params, got, pred, h in cases:
+        from focusnav.sweep.episodes import floor_class
+
+        m = {"rig_height_m": h, "rig_pitch_deg": 35.0, "rig_f_number": 1.4, "row_pattern": got,
+             "predicted_pattern": pred, "matches_prediction": got == pred,
+             "floor_class": floor_class(got, "FFFMM"), "median_margin": 1.5,
+             "simulated_time_s": 0.25}  # fmt: skip
+        ep = Episode("empty-floor", 0, 0.25, params, fn=fn)
+        store.write(record_for(ep, label=SENSITIVITY_LABEL, status="ok", metrics=m))
+    d = {"simulated_time_s": 180.0, "falls": 1, "false_dropoff_stops": 0, "dropoff_approaches": 2,
+         "dropoff_detections": 1, "dropoff_approach_angles_deg": [5.0, 20.0],
+         "dropoff_approach_detected": [True, False]}  # fmt: skip
+    ep = Episode("outdoor-arcade", 1000, 180.0, (("rig.f_number", 5.6),))
+    store.write(record_for(ep, label=SENSITIVITY_DROPOFF_LABEL, status="ok", metrics=d))
+    w = {"simulated_time_s": 30.0, "static_collisions": 0, "min_clearance_m": 0.4,
+         "controller_reasons": {"avoid": 3}, "pipeline_states": {"ok": 100}}  # fmt: skip
+    ep = Episode("empty-floor", 0, 30.0, (("world.walls[1].material", "paint"),))
+    store.write(record_for(ep, label=SENSITIVITY_WALL_LABEL, status="ok", metrics=w))
+    text = write_report(tmp_path, header={"command": "x"}).read_text()
+    assert "## Sensitivity: the rig's safe envelope" in text
+    assert "| carpet | 0.82 | 35 | 1.4 | `FFFMM` | `FFFMM` | paper |" in text
+    assert "| carpet | 0.70 | 35 | 1.4 | `FFMMM` | `FFMMM` | slow |" in text
+    assert "`?????` | `FFFMM` (differs) | blind" in text
+    assert "**Blind:** 1 case(s)" in text and "paint floor" in text
+    assert "equals the rig calculator's in 2 of 3 cases" in text
+    assert "| rig.f_number | 5.6 | 1 | 0.05 | 1/2 | 50% (1%-99%) | 1 | 0 |" in text
+    assert "| paint (seed 0) | 1 | 0 | 0.40 |" in text
+    assert (tmp_path / "sensitivity_floor.png").stat().st_size > 1000
+    # the main table is there and says NO DATA without main episodes
+    assert "**NO DATA**" in text

@@ -28,7 +28,7 @@ FLOOR_FN = "focusnav.sweep.episodes:floor_pattern_episode"
 
 #: The floor-pattern grid: camera height (m) x pitch (deg) x f-number.
 FLOOR_GRID: dict[str, tuple[float, ...]] = {
-    "rig.height_m": (0.6, 0.7, 0.76, 0.82, 0.88, 0.95, 1.1),
+    "rig.height_m": (0.6, 0.7, 0.82, 0.95, 1.1),
     "rig.pitch_deg": (25.0, 30.0, 35.0, 40.0, 45.0),
     "rig.f_number": (1.4, 2.8, 5.6),
 }
@@ -51,7 +51,8 @@ def sensitivity_plan(
     - closed-loop dropoff detection on ``outdoor-arcade``: the paper's rig and each value
       of :data:`DROPOFF_VALUES` changed alone, ``dropoff_seeds`` seeds of
       ``dropoff_episode_s`` each (seeds from 1000, apart from the main experiment's);
-    - a plain painted wall against the default brick wall, 2.5 m ahead on ``empty-floor``.
+    - a plain painted wall against the default brick wall, 2.5 m ahead on ``empty-floor``
+      (30 s each).
     """
     specs = [
         SweepSpec(["empty-floor"], [0], 0.25, FLOOR_GRID, fn=FLOOR_FN, label=SENSITIVITY_LABEL),
@@ -77,7 +78,7 @@ def sensitivity_plan(
         SweepSpec(
             ["empty-floor"],
             [0],
-            60.0,
+            30.0,
             {"world.start": [(5.5, 0.0, 0.0)], "world.walls[1].material": ["paint", "wall_rich"]},
             label=SENSITIVITY_WALL_LABEL,
         )
