@@ -5,6 +5,7 @@ Public names: :func:`depth_map`, :class:`DepthMap`, :data:`UNKNOWN`, :data:`INVA
 """
 
 from focusnav.perception._depth import INVALID, MEASURES, UNKNOWN, DepthMap, depth_map
+from focusnav.perception._example import example_stack
 from focusnav.perception._normalise import GainNormalisation
 from focusnav.perception._rgb import split_rgb
 
@@ -15,5 +16,6 @@ __all__ = [
     "DepthMap",
     "GainNormalisation",
     "depth_map",
+    "example_stack",
     "split_rgb",
 ]

@@ -39,7 +39,7 @@ _DEFAULTS: dict[str, Any] = {
 }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class DepthMap:
     """A coarse depth map: one label per grid cell, with the evidence behind it.
 
@@ -60,7 +60,8 @@ class DepthMap:
     grid : (int, int)
         ``(rows, cols)``.
 
-    The arrays are read-only.
+    The arrays are read-only. Maps compare by identity (compare ``labels`` with
+    ``numpy.array_equal`` for content).
     """
 
     labels: NDArray[np.int8]

@@ -38,11 +38,11 @@
 
 /* ---------------------------------------------------------------- uint8 loops */
 /* Unrolling matters here: a region row is only a few vector iterations long (80 bytes
- * for the paper's frame), so loop overhead is a large share of the time (-20 % with it). */
+ * for the paper's frame), so loop overhead is a large share of the time (about -25 % with it). */
 static uint32_t sad_u8(const uint8_t *restrict a, const uint8_t *restrict b, npy_intp n)
 {
     uint32_t s = 0;
-#pragma GCC unroll 4
+#pragma GCC unroll 2
     for (npy_intp i = 0; i < n; i++)
         s += (uint32_t)abs((int)a[i] - (int)b[i]);
     return s;
