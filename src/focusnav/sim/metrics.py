@@ -182,7 +182,7 @@ class MetricsRecorder:
                     self.min_clearance_m = gap
                 if group == "person":
                     person_gap = min(person_gap, gap)
-                key: tuple[str, int | str] = (group, i if group == "static" else (p.name or i))
+                key: tuple[str, int | str] = (group, id(p) if group == "static" else (p.name or i))
                 was = key in self._contacts
                 if gap < CONTACT_M or (was and gap < 2 * CONTACT_M):
                     now.add(key)

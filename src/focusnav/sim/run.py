@@ -343,6 +343,7 @@ def simulate(
                     omega=state.omega,
                 )
             n_events = len(rec.events)
+            near = _near(statics, state, robot)
             # physics over [t, t + cycle] with the command of cycle k - latency
             for j in range(robot.substeps):
                 ts = t + (j + 1) * dt
@@ -355,10 +356,10 @@ def simulate(
                     command.omega,
                     dt,
                     robot=robot,
-                    solids=statics + people,
+                    solids=near + people,
                     floor_height=world.floor_height,
                 )
-                rec.substep(ts, dt, prev, state, statics, people, fell)
+                rec.substep(ts, dt, prev, state, near, people, fell)
             k_done = k + 1
             new_kinds = (
                 {e.kind for e in rec.events[n_events:]}
@@ -423,6 +424,24 @@ def simulate(
         movie=movie,
         frames_sha256=digest.hexdigest(),
     )
+
+
+_NEAR_M = 1.5  # statics farther than this from the body cannot be reached within a cycle
+
+
+def _near(statics: list[Any], state: RobotState, robot: Any) -> list[Any]:
+    """The static primitives within :data:`_NEAR_M` of the body (collisions, clearance).
+
+    When there are none, the nearest one overlapping the body's height range, so that
+    ``min_clearance_m`` stays exact.
+    """
+    r = robot.radius_m
+    near = [p for p in statics if p.distance_xy(state.x, state.y) - r < _NEAR_M]
+    if near:
+        return near
+    lo, hi = state.base_z + robot.step_tolerance_m, state.base_z + robot.body_height_m
+    body = [p for p in statics if p.z1 > lo and p.z0 < hi]
+    return [min(body, key=lambda p: p.distance_xy(state.x, state.y))] if body else []
 
 
 def crowd_snapshot(crowd: Crowd) -> list[Any]:
