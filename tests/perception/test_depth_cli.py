@@ -134,3 +134,15 @@ def test_bench_references_compute_the_same_sharpness():
     ours = depth_map(stack).sharpness
     np.testing.assert_array_equal(numpy_reference(stack, re, ce), ours)
     np.testing.assert_array_equal(opencv_reference(stack, re, ce), ours)
+
+
+def test_perception_bench_reports_the_promised_keys():
+    from focusnav.perception._bench import perception_bench
+
+    out = perception_bench(quick=True)
+    for key in ("depth_map_ms", "numpy_reference_ms", "opencv_reference_ms", "memcpy_ms"):
+        assert out[key] > 0
+    assert out["opencv_over_depth_map"] == pytest.approx(
+        out["opencv_reference_ms"] / out["depth_map_ms"], rel=0.01
+    )
+    json.dumps(out)  # JSON-able

@@ -268,8 +268,9 @@ def depth_map(
     ----------
     images : sequence of n >= 2 (H, W) ndarrays, or (n, H, W) ndarray
         The focal stack, **nearest focus first**. uint8, uint16, float32 or float64, all of
-        the same shape and dtype; floats are taken as-is in DN (e.g. 0-255). Any memory
-        layout (non-contiguous, read-only, memmap); never modified.
+        the same shape and dtype; floats are taken as-is in DN (e.g. 0-255: scale images
+        in 0..1 by 255, or every cell reads as dark and INVALID). Any memory layout
+        (non-contiguous, read-only, memmap); never modified.
     grid : (rows, cols), default (5, 8)
         Region grid (the paper's 8 columns x 5 rows). Region edges fall at ``r*H//rows`` and
         ``c*W//cols``; every region must be at least 3 x 3 pixels.
@@ -330,7 +331,6 @@ def depth_map(
     fs = full_scale(dtype)
     sat = fs if opts["saturation_level"] is None else opts["saturation_level"]
     dark = 2.0 * fs / 255.0 if opts["dark_level"] is None else opts["dark_level"]
-    max_clipped = opts["max_clipped_fraction"] * area
 
     if normalisation is None and measure in _C_MEASURES and dtype.kind == "u":
         # Fast path: one pass of the C kernel over each image gives both the region sums
@@ -358,6 +358,7 @@ def depth_map(
         sigma = sigma * normalisation.gain
     else:
         work = stack
+    max_clipped = opts["max_clipped_fraction"] * area
     sharp = np.empty((n, rows, cols), dtype=np.float64)
     bad = np.zeros((rows, cols), dtype=bool)
     for k in range(n):
