@@ -124,3 +124,34 @@ def test_stuck_time_counts_long_stays_only() -> None:
     _feed(rec, [2.0] * 8, y=2.0, dt=0.25, t0=t, v=0.0)  # 2 s: too short
     m = rec.result(wall_time_s=0.0)
     assert m["time_stuck_s"] == pytest.approx(10.0, abs=0.26)
+
+
+def test_an_edge_behind_a_wall_is_not_an_approach() -> None:
+    w = (
+        WorldBuilder(bounds=(-1, -3, 9, 3))
+        .floor((-1, -3, 4, 3))
+        .floor((4, -3, 9, 3), z=-0.5)
+        .wall((3.8, -3), (3.8, 3))
+        .build()
+    )
+    rec = MetricsRecorder(w, ROBOT)
+    _feed(rec, [1.5 + 0.015 * i for i in range(120)], statics=list(w.obstacles))
+    assert rec.result(wall_time_s=0.0)["dropoff_approaches"] == 0
+
+
+def test_an_edge_of_another_level_is_not_an_approach() -> None:
+    # the robot drives on the lower level towards the riser of the upper one
+    w = (
+        WorldBuilder(bounds=(-1, -3, 9, 3))
+        .floor((-1, -3, 4, 3), z=-0.5)
+        .floor((4, -3, 9, 3), z=0.0)
+        .build()
+    )
+    rec = MetricsRecorder(w, ROBOT)
+    t, prev = 0.0, (1.5, 0.0)
+    for i in range(100):
+        t += 0.05
+        s = RobotState(1.5 + 0.015 * i, 0.0, 0.0, base_z=-0.5, v=0.3)
+        rec.substep(t, 0.05, prev, s, [], [], False)
+        prev = (s.x, s.y)
+    assert rec.result(wall_time_s=0.0)["dropoff_approaches"] == 0
