@@ -16,6 +16,9 @@ from focusnav.perception import (
 )
 from focusnav.rig import Rig, blur_diameter_m
 from focusnav.safety import SafetyConfig, SafetyMonitor
+from focusnav.sim.run import simulate
+from focusnav.sim.scenarios import list_scenarios, load_scenario
+from focusnav.sim.world import WorldBuilder
 
 __version__ = "0.1.0"
 
@@ -33,7 +36,11 @@ __all__ = [
     "Rig",
     "SafetyConfig",
     "SafetyMonitor",
+    "WorldBuilder",
     "__version__",
     "blur_diameter_m",
     "depth_map",
+    "list_scenarios",
+    "load_scenario",
+    "simulate",
 ]
