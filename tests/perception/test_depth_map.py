@@ -136,8 +136,11 @@ def test_dtypes_agree(dtype, measure):
     rng = np.random.default_rng(3)
     base = rng.integers(10, 250, (3, 30, 40))
     ref = depth_map(base.astype(np.float64), grid=(2, 3), measure=measure)
-    got = depth_map(base.astype(dtype), grid=(2, 3), measure=measure)
+    x = base.astype(dtype)
+    x.flags.writeable = False  # any write into the input would raise
+    got = depth_map(x, grid=(2, 3), measure=measure)
     np.testing.assert_allclose(got.sharpness, ref.sharpness, rtol=1e-6)
+    np.testing.assert_array_equal(x, base.astype(dtype))
 
 
 # ----------------------------------------------------------------------- labels

@@ -365,11 +365,13 @@ def depth_map(
         raw = stack[k]
         with np.errstate(invalid="ignore"):
             clipped_k = (raw >= sat) | (raw <= dark)
-        bad |= _measures.region_counts(clipped_k, re, ce) > max_clipped
+        if clipped_k.any():
+            bad |= _measures.region_counts(clipped_k, re, ce) > max_clipped
         sharp[k] = _measures.region_sharpness(work[k], measure, re, ce)
         if work[k].dtype.kind == "f":
             nonfinite = ~np.isfinite(work[k])
-            bad |= _measures.region_counts(nonfinite, re, ce) > 0
+            if nonfinite.any():
+                bad |= _measures.region_counts(nonfinite, re, ce) > 0
     if measure == "glvn":
         means = np.stack([_measures.region_means(work[k], re, ce) for k in range(n)])
         floor = _measures.noise_floor(measure, sigma, re, ce, means)

@@ -59,12 +59,12 @@ def region_edges(size: int, parts: int) -> NDArray[np.intp]:
 
 
 def _work(image: NDArray[Any]) -> NDArray[Any]:
-    """A copy of ``image`` in a type wide enough that differences cannot wrap."""
+    """``image`` in a type wide enough that differences cannot wrap (read, never written)."""
     if image.dtype == np.uint8:
         return image.astype(np.int16)
     if image.dtype == np.uint16:
         return image.astype(np.int32)
-    return image.astype(np.float64)
+    return np.asarray(image, dtype=np.float64)
 
 
 def _sum_regions(
@@ -77,44 +77,57 @@ def _sum_regions(
 
 def _sad(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp], lag: int) -> Array:
     # Horizontal pair (x, x+1) is stored at column x; it straddles an edge when x+1 is a start.
-    dh = np.abs(np.diff(a, axis=1))
+    # In-place arithmetic: on large frames, fresh temporaries cost more than the maths.
+    dh = np.subtract(a[:, 1:], a[:, :-1])
+    np.abs(dh, out=dh)
     dh[:, ce[1:-1] - 1] = 0
     # Vertical pair (y, y+lag) is stored at row y; it straddles an edge when an edge lies in
     # (y, y+lag], i.e. y in [edge-lag, edge).
-    dv = np.abs(a[lag:] - a[:-lag])
+    dv = np.subtract(a[lag:], a[:-lag])
+    np.abs(dv, out=dv)
     for e in re[1:-1]:
         dv[e - lag : e] = 0
     return _sum_regions(dh, re[:-1], ce[:-1]) + _sum_regions(dv, re[:-1], ce[:-1])
 
 
-def _interior(
-    term: NDArray[Any], shape: tuple[int, int], re: NDArray[np.intp], ce: NDArray[np.intp]
-) -> Array:
-    """Region sums of a 3x3-neighbourhood term given on the image interior ``[1:-1, 1:-1]``."""
-    full = np.zeros(shape, dtype=np.float64)
-    full[1:-1, 1:-1] = term
-    # Pixels on a region's first or last row/column read a neighbour in another region.
-    full[re[1:-1]] = 0
-    full[re[1:-1] - 1] = 0
-    full[:, ce[1:-1]] = 0
-    full[:, ce[1:-1] - 1] = 0
-    return _sum_regions(full, re[:-1], ce[:-1])
+def _interior(term: NDArray[np.float64], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
+    """Region sums of a full-size 3x3-neighbourhood term, keeping only the pixels whose
+    whole neighbourhood lies in their region (``term`` is overwritten)."""
+    # Pixels on a region's (or the image's) first or last row/column read a neighbour
+    # outside their region; assignment (not multiplication) also clears nan from there.
+    term[re[:-1]] = 0
+    term[re[1:] - 1] = 0
+    term[:, ce[:-1]] = 0
+    term[:, ce[1:] - 1] = 0
+    return _sum_regions(term, re[:-1], ce[:-1])
 
 
 def _tenengrad(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
-    f = np.asarray(a, dtype=np.float64)
-    col = f[:-2] + 2.0 * f[1:-1] + f[2:]  # vertical [1, 2, 1] smoothing, rows 1..H-2
-    gx = col[:, 2:] - col[:, :-2]
-    row = f[:, :-2] + 2.0 * f[:, 1:-1] + f[:, 2:]  # horizontal smoothing, cols 1..W-2
-    gy = row[2:] - row[:-2]
-    return _interior(gx * gx + gy * gy, f.shape, re, ce)
+    import cv2
+
+    f = np.ascontiguousarray(a, dtype=np.float64)
+    # 3x3 Sobel: Gx = [1, 2, 1]^T x [-1, 0, 1], Gy its transpose (the sign is squared away).
+    gx = cv2.Sobel(f, cv2.CV_64F, 1, 0, ksize=3, borderType=cv2.BORDER_REFLECT)
+    gy = cv2.Sobel(f, cv2.CV_64F, 0, 1, ksize=3, borderType=cv2.BORDER_REFLECT)
+    np.multiply(gx, gx, out=gx)
+    np.multiply(gy, gy, out=gy)
+    gx += gy
+    return _interior(gx, re, ce)
+
+
+_SECOND_DIFF = np.array([[-1.0, 2.0, -1.0]])
 
 
 def _laplacian(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
-    f = np.asarray(a, dtype=np.float64)
-    c = 2.0 * f[1:-1, 1:-1]
-    ml = np.abs(c - f[1:-1, :-2] - f[1:-1, 2:]) + np.abs(c - f[:-2, 1:-1] - f[2:, 1:-1])
-    return _interior(ml, f.shape, re, ce)
+    import cv2
+
+    f = np.ascontiguousarray(a, dtype=np.float64)
+    lx = cv2.filter2D(f, cv2.CV_64F, _SECOND_DIFF, borderType=cv2.BORDER_REFLECT)
+    ly = cv2.filter2D(f, cv2.CV_64F, _SECOND_DIFF.T, borderType=cv2.BORDER_REFLECT)
+    np.abs(lx, out=lx)
+    np.abs(ly, out=ly)
+    lx += ly
+    return _interior(lx, re, ce)
 
 
 def _glvn(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
@@ -126,7 +139,8 @@ def _glvn(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
     shift = float(np.mean(f)) if np.isfinite(f).all() else 0.0
     g = f - shift
     mean_g = _sum_regions(g, re[:-1], ce[:-1]) / count
-    var = _sum_regions(g * g, re[:-1], ce[:-1]) / count - mean_g * mean_g
+    np.multiply(g, g, out=g)
+    var = _sum_regions(g, re[:-1], ce[:-1]) / count - mean_g * mean_g
     mean = mean_g + shift
     var = np.maximum(var, 0.0)
     out = np.full_like(mean, np.nan)
