@@ -4,8 +4,8 @@ The image is split into depth layers in dioptres, placed where the depths presen
 adjacent layers at most ``step_px`` of blur apart; each pixel's coverage is shared between
 the two layers that bracket its dioptre (linear weights, so the blur varies continuously).
 Each layer's premultiplied radiance and coverage are blurred with an anti-aliased disc
-(pillbox) of the layer's blur diameter, composited back to front with "over", and the sum
-is divided by the accumulated coverage. Before blurring, a layer is extended behind the
+(pillbox, :func:`disc_kernel`) of the layer's blur diameter, composited back to front with
+"over", and the sum is divided by the accumulated coverage. Before blurring, a layer is extended behind the
 nearer layers that hide it (disocclusion fill: a blurred near obstacle reveals the
 background around its outline). Finally a small Gaussian stands in for the lens, pixel and
 analog bandwidth.
@@ -32,6 +32,7 @@ __all__ = [
     "defocus",
     "defocus_reference_layered",
     "disc_kernel",
+    "hidden_candidates",
     "plan_layers",
 ]
 
@@ -70,23 +71,36 @@ class DefocusOptics:
         return cls(slope_px=f * f * s / (f_number * (s - f) * pixel_pitch_m), focus_dioptre=1.0 / s)
 
 
-@lru_cache(maxsize=512)
+_LANCZOS_A = 3  # lobes of the Lanczos interpolant that anti-aliases the disc
+
+
+def _lanczos(x: F64) -> F64:
+    out = np.sinc(x) * np.sinc(x / _LANCZOS_A)
+    return np.asarray(np.where(np.abs(x) < _LANCZOS_A, out, 0.0), dtype=np.float64)
+
+
+@lru_cache(maxsize=1024)
 def _disc_kernel_cached(key: int) -> F32:
     diameter = key / 1000.0
     r = diameter / 2.0
-    half = math.ceil(r + 0.5)
+    half = math.ceil(r) + _LANCZOS_A
     size = 2 * half + 1
-    if r < 1.0 / (2 * _SUPERSAMPLE):
-        k = np.zeros((size, size), dtype=np.float32)
-        k[half, half] = 1.0
-        return k
     ss = _SUPERSAMPLE
-    # coverage of each pixel square by the disc (pixel-centre grid, sub-sampled)
     sub = (np.arange(size * ss) + 0.5) / ss - 0.5 - half
-    inside = (sub[:, None] ** 2 + sub[None, :] ** 2) <= r * r
-    k = inside.reshape(size, ss, size, ss).mean(axis=(1, 3))
-    if k.sum() == 0:  # smaller than the sub-sample spacing: a point
+    inside = ((sub[:, None] ** 2 + sub[None, :] ** 2) <= r * r).astype(np.float64)
+    if inside.sum() == 0:  # smaller than the sub-sample spacing: a point
+        k = np.zeros((size, size))
         k[half, half] = 1.0
+    else:
+        # the continuous disc convolved with the (separable) Lanczos interpolant of the
+        # pixel samples, evaluated at the pixel centres
+        lz = _lanczos(np.arange(size)[:, None] - half - sub[None, :])
+        k = lz @ inside @ lz.T
+    # trim rows/columns that carry nothing (small discs need fewer lobes)
+    keep = np.flatnonzero(np.abs(k).max(axis=0) > 1e-7 * np.abs(k).max())
+    t = min(int(keep[0]), size - 1 - int(keep[-1]))
+    if t > 0:
+        k = k[t:-t, t:-t]
     k = k / k.sum()
     out = k.astype(np.float32)
     out.flags.writeable = False
@@ -94,7 +108,15 @@ def _disc_kernel_cached(key: int) -> F32:
 
 
 def disc_kernel(diameter_px: float) -> F32:
-    """Anti-aliased pillbox: each weight is the pixel's area covered by the disc.
+    """Anti-aliased pillbox of a blur circle ``diameter_px`` across.
+
+    The weights are the continuous disc (uniform, unit integral) convolved with the
+    Lanczos-3 interpolant of the pixel samples, evaluated at the pixel centres: applying
+    the kernel to an image is exactly blurring its interpolated continuous version by the
+    disc. So its frequency response is the disc's ``2 J1(pi c rho) / (pi c rho)`` within the
+    pass band (a coverage-weighted disc would add a pixel-box blur for large discs and
+    none for sub-pixel ones); a zero diameter gives a single 1. The weights have small
+    negative side lobes (a few % of the peak), like the disc's own spectrum.
 
     Parameters
     ----------
@@ -104,7 +126,7 @@ def disc_kernel(diameter_px: float) -> F32:
     Returns
     -------
     kernel : (k, k) ndarray of float32
-        Odd-sized, centred, sums to 1 (a single 1 for a diameter below 1/16 px). Read-only.
+        Odd-sized, centred, sums to 1. Read-only.
     """
     if not (math.isfinite(diameter_px) and diameter_px >= 0):
         raise ValueError(f"diameter_px: expected a finite number >= 0, got {diameter_px!r}")
@@ -217,48 +239,70 @@ def _composite(
     step_px: float,
     base_sigma_px: float,
     fill: bool,
+    hidden: tuple[F32, F64] | None,
     roi: bool,
 ) -> F32:
-    layers = plan_layers(dioptre, optics, step_px=step_px)
+    valid2 = None
+    if fill and hidden is not None:
+        rad2, dio2 = hidden
+        valid2 = np.isfinite(dio2)
+        rad2 = np.where(valid2, rad2, 0.0).astype(np.float32)
+        if not valid2.any():
+            valid2 = None
+    present = dioptre if valid2 is None else np.concatenate([dioptre.ravel(), dio2[valid2]])
+    layers = plan_layers(present, optics, step_px=step_px)
     alphas = _layer_alphas(dioptre, layers)
+    fills: list[F32] | None = None
+    if valid2 is not None:
+        fills = _layer_alphas(np.where(valid2, dio2, -1.0), layers)
     blur = optics.blur_px(layers)
+    if fills is not None:
+        # The hidden background shows through a blurred outline where the nearer surface
+        # is blurred more than the background; where the background is the more blurred,
+        # the rays that pass the outline land beside it, on visible background, and the
+        # plain normalised composite is the better model (checked against the reference).
+        front_blur = optics.blur_px(dioptre)
+        for k, f in enumerate(fills):
+            f[~valid2 | (front_blur < blur[k])] = 0.0
     h, w = radiance.shape
     acc_c = np.zeros((h, w), dtype=np.float32)
     acc_a = np.zeros((h, w), dtype=np.float32)
-    # coverage of each layer by the layers at least two steps nearer (the adjacent layer
-    # shares pixels with this one on a continuous surface: nothing is hidden there)
-    nearer2 = np.zeros((h, w), dtype=np.float32)
-    suffix = [np.zeros((h, w), dtype=np.float32)] * (layers.size + 2)
-    run = np.zeros((h, w), dtype=np.float32)
-    for k in range(layers.size - 1, -1, -1):
-        run = run + alphas[k]
-        suffix[k] = run
+    # without hidden surfaces: coverage of each layer by the layers at least two steps
+    # nearer (the adjacent layer shares pixels with this one on a continuous surface:
+    # nothing is hidden there), filled by extrapolating the layer's own radiance
+    suffix: list[F32] = [np.zeros((h, w), dtype=np.float32)] * (layers.size + 2)
+    if fill and fills is None:
+        run = np.zeros((h, w), dtype=np.float32)
+        for k in range(layers.size - 1, -1, -1):
+            run = run + alphas[k]
+            suffix[k] = run
     for k in range(layers.size):
         a = alphas[k]
-        support = a > 0
-        if not support.any():
-            continue
         c = a * radiance
-        r_k = float(blur[k:].max()) / 2.0 if fill else 0.0
-        if fill and k + 2 < layers.size:
-            nearer2 = suffix[k + 2]
-            reach = math.ceil(r_k + float(blur[k]) / 2.0) + 1
-            near_mask = cv2.dilate(
-                support.astype(np.uint8),
-                cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1, 2 * reach + 1)),
-            ).astype(bool)
-            hidden = np.where(near_mask, nearer2, 0.0).astype(np.float32)
-            if hidden.any():
+        if fills is not None:
+            fk = fills[k]
+            if fk.any():
+                a = a + fk
+                c = c + fk * rad2
+        elif fill and k + 2 < layers.size and (a > 0).any():
+            reach = math.ceil(float(blur[k:].max()) / 2.0 + float(blur[k]) / 2.0) + 1
+            se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1, 2 * reach + 1))
+            near_mask = cv2.dilate((a > 0).astype(np.uint8), se).astype(bool)
+            hid = np.where(near_mask, suffix[k + 2], 0.0).astype(np.float32)
+            if hid.any():
                 box = (2 * reach + 1, 2 * reach + 1)
                 num = cv2.blur(c, box, borderType=cv2.BORDER_REFLECT_101)
                 den = cv2.blur(a, box, borderType=cv2.BORDER_REFLECT_101)
-                mean = float(c.sum() / max(a.sum(), 1e-12))
-                fillc = np.where(den > 1e-6, num / np.maximum(den, 1e-6), mean).astype(np.float32)
-                a = a + hidden
-                c = c + hidden * fillc
+                mean = float(c.sum() / max(float(a.sum()), 1e-12))
+                fillc = np.where(den > 1e-6, num / np.maximum(den, 1e-6), mean)
+                a = a + hid
+                c = c + hid * fillc.astype(np.float32)
+        support = a > 0
+        if not support.any():
+            continue
         kern = disc_kernel(float(blur[k]))
         if roi:
-            box4 = _bbox(a > 0)
+            box4 = _bbox(support)
             assert box4 is not None  # support is non-empty
             pad = kern.shape[0] // 2
             r0, r1 = max(box4[0] - pad, 0), min(box4[1] + pad, h)
@@ -267,12 +311,9 @@ def _composite(
             # reaches the written region
             R0, R1 = max(r0 - pad, 0), min(r1 + pad, h)
             C0, C1 = max(c0 - pad, 0), min(c1 + pad, w)
-            cb = _filter(np.ascontiguousarray(c[R0:R1, C0:C1]), kern)[
-                r0 - R0 : r1 - R0, c0 - C0 : c1 - C0
-            ]
-            ab = _filter(np.ascontiguousarray(a[R0:R1, C0:C1]), kern)[
-                r0 - R0 : r1 - R0, c0 - C0 : c1 - C0
-            ]
+            inner = (slice(r0 - R0, r1 - R0), slice(c0 - C0, c1 - C0))
+            cb = _filter(np.ascontiguousarray(c[R0:R1, C0:C1]), kern)[inner]
+            ab = _filter(np.ascontiguousarray(a[R0:R1, C0:C1]), kern)[inner]
             sl = (slice(r0, r1), slice(c0, c1))
             acc_c[sl] = cb + (1.0 - ab) * acc_c[sl]
             acc_a[sl] = ab + (1.0 - ab) * acc_a[sl]
@@ -290,6 +331,23 @@ def _composite(
     return out
 
 
+def hidden_candidates(
+    dioptre: F64, optics: DefocusOptics, *, step_px: float = 1.0
+) -> NDArray[np.bool_]:
+    """Pixels whose hidden background can show through a blurred nearer surface.
+
+    A pixel qualifies when a surface at least two layer steps farther lies within the
+    largest blur radius of the frame: a blurred outline of this pixel's surface would
+    reveal what is behind it. Returns an ``(H, W)`` mask.
+    """
+    d = dioptre.astype(np.float32)
+    r = float(max(optics.blur_px(float(d.min())), optics.blur_px(float(d.max())))) / 2.0
+    reach = math.ceil(r) + 1
+    farthest = cv2.erode(d, np.ones((2 * reach + 1, 2 * reach + 1), np.uint8))
+    gap = 2.0 * step_px / optics.slope_px
+    return np.asarray(d - farthest > gap, dtype=np.bool_)
+
+
 def defocus_reference_layered(
     radiance: F32,
     dioptre: F64,
@@ -298,6 +356,7 @@ def defocus_reference_layered(
     step_px: float = 1.0,
     base_sigma_px: float = 0.5,
     fill: bool = True,
+    hidden: tuple[F32, F64] | None = None,
 ) -> F32:
     """Layered defocus, every layer filtered over the whole frame (the straightforward way).
 
@@ -315,6 +374,11 @@ def defocus_reference_layered(
         Standard deviation of the final Gaussian (lens/pixel/analog bandwidth).
     fill : bool
         Disocclusion fill of hidden background before blurring.
+    hidden : (radiance2, dioptre2), optional
+        The surface hidden behind each pixel, ``(H, W)`` each, ``dioptre2`` NaN where
+        there is none to show (see :func:`hidden_candidates`): the exact fill. Without
+        it, a layer's radiance is extrapolated (normalised box filter) behind the
+        layers at least two steps nearer.
 
     Returns
     -------
@@ -327,6 +391,7 @@ def defocus_reference_layered(
         step_px=step_px,
         base_sigma_px=base_sigma_px,
         fill=fill,
+        hidden=hidden,
         roi=False,
     )
 
@@ -339,11 +404,19 @@ def defocus(
     step_px: float = 1.0,
     base_sigma_px: float = 0.5,
     fill: bool = True,
+    hidden: tuple[F32, F64] | None = None,
 ) -> F32:
     """Layered defocus, each layer filtered on its bounding box only (same result).
 
     Parameters and returns as :func:`defocus_reference_layered`.
     """
     return _composite(
-        radiance, dioptre, optics, step_px=step_px, base_sigma_px=base_sigma_px, fill=fill, roi=True
+        radiance,
+        dioptre,
+        optics,
+        step_px=step_px,
+        base_sigma_px=base_sigma_px,
+        fill=fill,
+        hidden=hidden,
+        roi=True,
     )

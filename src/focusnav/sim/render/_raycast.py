@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from focusnav.sim.render._camera import Camera, PackedScene
 from focusnav.sim.textures import atlas
 
-__all__ = ["cast", "cast_pinhole", "radiance_at", "screen_boxes"]
+__all__ = ["cast", "cast_hidden", "cast_pinhole", "radiance_at", "screen_boxes"]
 
 _EPS = 1e-9
 _NEAR = 1e-4  # hits closer than this to the ray origin are ignored (camera inside a solid)
@@ -280,3 +280,46 @@ def radiance_at(
     refl = mat[:, 0] * np.maximum(1.0 + mat[:, 1] * m, 0.02)
     out[hit] = mat[:, 3] * shade * refl
     return out
+
+
+def cast_hidden(
+    cam: Camera, packed: PackedScene, prim: NDArray[np.int32], mask: NDArray[np.bool_]
+) -> tuple[F64, F64]:
+    """The surface behind the visible one at the ``mask`` pixels of ``cam``.
+
+    Each masked pixel's ray is cast again with the primitive it saw (``prim``) left out,
+    which for the solids here (convex) is the next surface along the ray.
+
+    Returns
+    -------
+    radiance2, depth2 : (H, W) ndarray of float64
+        NaN outside ``mask``; ``depth2`` is ``inf`` (and ``radiance2`` the sky) where the
+        ray meets nothing else.
+    """
+    h, w = cam.height, cam.width
+    rad2 = np.full((h, w), np.nan)
+    dep2 = np.full((h, w), np.nan)
+    rows, cols = np.nonzero(mask & (prim >= 0))
+    if rows.size == 0:
+        return rad2, dep2
+    dirs = cam.directions(rows.astype(np.float64), cols.astype(np.float64))
+    own = prim[rows, cols]
+    t = np.full(rows.size, np.inf)
+    pr = np.full(rows.size, -1, dtype=np.int32)
+    fc = np.zeros(rows.size, dtype=np.int8)
+    for i in range(packed.n_prims):
+        sel = np.flatnonzero(own != i)
+        if sel.size == 0:
+            continue
+        ti, _, fi = cast(cam.centre, dirs[sel], packed, prims=np.array([i]))
+        better = ti < t[sel]
+        idx = sel[better]
+        t[idx] = ti[better]
+        pr[idx] = i
+        fc[idx] = fi[better]
+    rad = radiance_at(
+        cam.centre, dirs, t, pr, fc, packed, cam.right / cam.focal_px, cam.down / cam.focal_px
+    )
+    rad2[rows, cols] = rad
+    dep2[rows, cols] = t
+    return rad2, dep2

@@ -67,8 +67,10 @@ class Renderer:
     ----------
     rig : focusnav.Rig
     sensor : SensorModel
-    step_px : float, px, default 1.0
-        Largest blur difference between adjacent depth layers.
+    step_px : float, px, default 0.5
+        Largest blur difference between adjacent depth layers. DESIGN §5 asks for at most
+        ~1 px; at 1 px, mixing two discs near focus makes a floor ~4 % sharper than the
+        reference renderer (sharpness is convex in the blur), at 0.5 px ~1 %.
     base_sigma_px : float, px, default 0.5
         Gaussian for lens, pixel and analog bandwidth, applied after defocus.
     fill : bool, default True
@@ -88,7 +90,7 @@ class Renderer:
         rig: Rig,
         *,
         sensor: SensorModel | None = None,
-        step_px: float = 1.0,
+        step_px: float = 0.5,
         base_sigma_px: float = 0.5,
         fill: bool = True,
         margin_px: int = 12,
@@ -188,8 +190,8 @@ class Renderer:
 
     def cast(
         self, cam: Camera, packed: PackedScene
-    ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        """All-in-focus radiance and axial depth ``(H, W)`` of one pinhole camera."""
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int32]]:
+        """All-in-focus radiance, axial depth and primitive index ``(H, W)`` of one camera."""
         if self.backend == "c":
             from focusnav.sim.render import _fast
 
@@ -207,7 +209,21 @@ class Renderer:
             cam.right / cam.focal_px,
             cam.down / cam.focal_px,
         )
-        return rad.reshape(t.shape).astype(np.float32), t.astype(np.float32)
+        return rad.reshape(t.shape).astype(np.float32), t.astype(np.float32), prim
+
+    def cast_hidden(
+        self, cam: Camera, packed: PackedScene, prim: NDArray[np.int32], mask: NDArray[np.bool_]
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+        """Radiance and dioptre of the surface behind the visible one at ``mask`` (else NaN)."""
+        if self.backend == "c":
+            from focusnav.sim.render import _fast
+
+            rad2, dep2 = _fast.cast_hidden(cam, packed, prim, mask)
+        else:
+            rad2, dep2 = _raycast.cast_hidden(cam, packed, prim, mask)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dio2 = np.where(np.isinf(dep2), 0.0, 1.0 / dep2)
+        return rad2.astype(np.float32), dio2
 
     def _field(
         self,
@@ -223,16 +239,24 @@ class Renderer:
         blur = np.empty((n, h, w), dtype=np.float32)
         fn = _DEFOCUS[self.defocus]
         for i, cam in enumerate(self._cameras(pose, base_z, focus)):
-            r_i, d_i = self.cast(cam.with_margin(m), packed)
+            cam_m = cam.with_margin(m)
+            r_i, d_i, p_i = self.cast(cam_m, packed)
             with np.errstate(divide="ignore"):
                 dio = np.where(np.isinf(d_i), 0.0, 1.0 / d_i.astype(np.float64))
+            optics = self.optics(i, focus[i])
+            hidden = None
+            if self.fill:
+                mask = _defocus.hidden_candidates(dio, optics, step_px=self.step_px)
+                if mask.any():
+                    hidden = self.cast_hidden(cam_m, packed, p_i, mask)
             b_i = fn(
                 r_i,
                 dio,
-                self.optics(i, focus[i]),
+                optics,
                 step_px=self.step_px,
                 base_sigma_px=self.base_sigma_px,
                 fill=self.fill,
+                hidden=hidden,
             )
             sl = (slice(m, m + h), slice(m, m + w))
             rad[i], dep[i], blur[i] = r_i[sl], d_i[sl], b_i[sl]

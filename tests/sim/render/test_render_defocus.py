@@ -1,0 +1,138 @@
+"""Analytic checks of the layered pillbox defocus (DESIGN §5)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.special import j1
+
+from focusnav.sim.render import DefocusOptics, defocus, defocus_reference_layered, disc_kernel
+
+# 8 px of blur per dioptre, focused at 1 m: blur c at dioptre 1 + c / 8
+OPTICS = DefocusOptics(slope_px=8.0, focus_dioptre=1.0)
+METHODS = [defocus, defocus_reference_layered]
+
+
+def _dioptre_for_blur(c: float) -> float:
+    return OPTICS.focus_dioptre + c / OPTICS.slope_px
+
+
+@given(st.floats(min_value=0.0, max_value=40.0))
+@settings(max_examples=60, deadline=None)
+def test_kernel_sums_to_one_and_is_centred(diameter: float) -> None:
+    k = disc_kernel(diameter).astype(np.float64)
+    assert k.shape[0] == k.shape[1] and k.shape[0] % 2 == 1
+    assert abs(k.sum() - 1.0) < 1e-5
+    np.testing.assert_allclose(k, k[::-1, ::-1], atol=1e-7)
+    np.testing.assert_allclose(k, k.T, atol=1e-7)
+
+
+def test_kernel_rejects_bad_diameters() -> None:
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="diameter_px"):
+            disc_kernel(bad)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_flat_field_stays_flat(method, seed: int) -> None:
+    """Any depth map, a uniform radiance: the output is the same uniform radiance."""
+    rng = np.random.default_rng(seed)
+    h, w = 60, 80
+    # blocks of random depth from 0.3 m to infinity, including sky (dioptre 0)
+    blocks = rng.choice([0.0, 0.3, 0.9, 1.0, 1.7, 3.3], size=(6, 8))
+    dio = np.kron(blocks, np.ones((10, 10)))
+    out = method(np.full((h, w), 0.37, np.float32), dio, OPTICS)
+    np.testing.assert_allclose(out, 0.37, atol=2e-6)
+
+
+def _step_width(profile: np.ndarray) -> float:
+    lo, hi = profile.min(), profile.max()
+    p = (profile - lo) / (hi - lo)
+    x = np.arange(p.size, dtype=np.float64)
+    # first crossings of 10 % and 90 % on the rising edge (linear interpolation)
+    x10 = np.interp(0.1, p, x)
+    x90 = np.interp(0.9, p, x)
+    return float(x90 - x10)
+
+
+@pytest.mark.parametrize("c", [8.0, 16.0, 24.0])
+def test_step_edge_10_90_width_is_0687_c(c: float) -> None:
+    h, w = 40, 160
+    rad = np.zeros((h, w), np.float32)
+    rad[:, w // 2 :] = 1.0
+    dio = np.full((h, w), _dioptre_for_blur(c))
+    out = defocus(rad, dio, OPTICS, base_sigma_px=0.0)
+    prof = out[h // 2, w // 2 - 30 : w // 2 + 30].astype(np.float64)
+    # the disc's edge response is monotone except for tiny interpolation ripple
+    assert np.all(np.diff(prof) > -0.02)
+    assert _step_width(prof) == pytest.approx(0.687 * c, abs=0.02 * c + 0.2)
+
+
+@pytest.mark.parametrize(
+    "c",
+    [6.0, 10.0, 16.0, 30.0, 36.0],
+    ids=["c6", "c10", "c16", "c30-reversed", "c36-reversed"],
+)
+def test_sinusoid_attenuation_is_the_disc_transfer_function(c: float) -> None:
+    """Gain 2 J1(pi c rho) / (pi c rho); negative (contrast reversed) above rho = 1.22 / c."""
+    rho = 0.05  # cycles per pixel: 20 px period
+    h, w = 40, 400
+    x = np.arange(w)
+    rad = np.tile(0.5 + 0.25 * np.cos(2 * np.pi * rho * x), (h, 1)).astype(np.float32)
+    out = defocus(rad, np.full((h, w), _dioptre_for_blur(c)), OPTICS, base_sigma_px=0.0)
+    inner = slice(100, 300)  # an integer number of periods away from the borders
+    row = out[h // 2, inner].astype(np.float64) - 0.5
+    ref = np.cos(2 * np.pi * rho * x[inner])
+    gain = float((row * ref).sum() / (0.25 * (ref * ref).sum()))
+    arg = np.pi * c * rho
+    want = 2 * j1(arg) / arg
+    assert gain == pytest.approx(want, abs=0.01)
+    assert np.sign(gain) == (1 if c * rho < 1.22 else -1)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_in_focus_plane_is_returned_exactly(method) -> None:
+    """At the focus dioptre the defocus is the identity; with base blur it is exactly the
+    base Gaussian of the input."""
+    rng = np.random.default_rng(0)
+    rad = rng.random((50, 70), dtype=np.float32)
+    dio = np.full((50, 70), OPTICS.focus_dioptre)
+    np.testing.assert_array_equal(method(rad, dio, OPTICS, base_sigma_px=0.0), rad)
+    want = cv2.GaussianBlur(rad, (0, 0), 0.5, borderType=cv2.BORDER_REFLECT_101)
+    np.testing.assert_array_equal(method(rad, dio, OPTICS, base_sigma_px=0.5), want)
+
+
+def test_fast_and_straightforward_layered_agree() -> None:
+    rng = np.random.default_rng(1)
+    h, w = 90, 120
+    rad = rng.random((h, w), dtype=np.float32)
+    dio = np.kron(rng.choice([0.0, 0.5, 1.2, 2.5], size=(3, 4)), np.ones((30, 30)))
+    a = defocus(rad, dio, OPTICS)
+    b = defocus_reference_layered(rad, dio, OPTICS)
+    np.testing.assert_allclose(a, b, atol=2e-5)
+
+
+def test_hidden_surface_fill_changes_only_outlines_of_blurred_foregrounds() -> None:
+    """A blurred near square over a sharp background: the exact fill (the background behind
+    the square) only changes pixels within the square's blur radius of its outline."""
+    h, w = 80, 80
+    rng = np.random.default_rng(2)
+    back = rng.random((h, w), dtype=np.float32)
+    rad = back.copy()
+    rad[30:50, 30:50] = 0.5
+    dio = np.full((h, w), OPTICS.focus_dioptre)
+    dio[30:50, 30:50] = _dioptre_for_blur(10.0)
+    dio2 = np.full((h, w), np.nan)
+    dio2[30:50, 30:50] = OPTICS.focus_dioptre
+    plain = defocus(rad, dio, OPTICS, base_sigma_px=0.0, fill=False)
+    filled = defocus(rad, dio, OPTICS, base_sigma_px=0.0, hidden=(back, dio2))
+    diff = np.abs(filled - plain) > 1e-6
+    assert diff.any()
+    far_from_outline = np.ones((h, w), bool)
+    far_from_outline[30 - 9 : 50 + 9, 30 - 9 : 50 + 9] = False
+    far_from_outline[30 + 9 : 50 - 9, 30 + 9 : 50 - 9] = True
+    assert not diff[far_from_outline].any()
