@@ -107,8 +107,12 @@ def _tenengrad(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> A
 
     f = np.ascontiguousarray(a, dtype=np.float64)
     # 3x3 Sobel: Gx = [1, 2, 1]^T x [-1, 0, 1], Gy its transpose (the sign is squared away).
-    gx = cv2.Sobel(f, cv2.CV_64F, 1, 0, ksize=3, borderType=cv2.BORDER_REFLECT)
-    gy = cv2.Sobel(f, cv2.CV_64F, 0, 1, ksize=3, borderType=cv2.BORDER_REFLECT)
+    gx = np.asarray(
+        cv2.Sobel(f, cv2.CV_64F, 1, 0, ksize=3, borderType=cv2.BORDER_REFLECT), dtype=np.float64
+    )
+    gy = np.asarray(
+        cv2.Sobel(f, cv2.CV_64F, 0, 1, ksize=3, borderType=cv2.BORDER_REFLECT), dtype=np.float64
+    )
     np.multiply(gx, gx, out=gx)
     np.multiply(gy, gy, out=gy)
     gx += gy
@@ -122,8 +126,12 @@ def _laplacian(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> A
     import cv2
 
     f = np.ascontiguousarray(a, dtype=np.float64)
-    lx = cv2.filter2D(f, cv2.CV_64F, _SECOND_DIFF, borderType=cv2.BORDER_REFLECT)
-    ly = cv2.filter2D(f, cv2.CV_64F, _SECOND_DIFF.T, borderType=cv2.BORDER_REFLECT)
+    lx = np.asarray(
+        cv2.filter2D(f, cv2.CV_64F, _SECOND_DIFF, borderType=cv2.BORDER_REFLECT), dtype=np.float64
+    )
+    ly = np.asarray(
+        cv2.filter2D(f, cv2.CV_64F, _SECOND_DIFF.T, borderType=cv2.BORDER_REFLECT), dtype=np.float64
+    )
     np.abs(lx, out=lx)
     np.abs(ly, out=ly)
     lx += ly
