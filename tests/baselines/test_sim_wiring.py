@@ -37,10 +37,44 @@ def test_goal_mode_reaches_a_goal_and_stops_the_run() -> None:
 
 
 def test_baseline_keeps_report_frames() -> None:
-    r = simulate("empty-floor", duration_s=1.0, sensor="sonar", snapshots=1, movie_frames=0)
+    small = {"rig.width_px": 64, "rig.height_px": 48}
+    r = simulate(
+        "empty-floor", duration_s=1.0, sensor="sonar", snapshots=1, movie_frames=0, overrides=small
+    )
     assert len(r.snapshots) == 1 and r.snapshots[0].images.ndim == 3
 
 
 def test_unknown_sensor() -> None:
     with pytest.raises(ConfigError, match="did you mean 'ideal'"):
         simulate("empty-floor", duration_s=1.0, sensor="idael")
+
+
+def test_cli_sim_sensor_and_goal(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from focusnav.cli import main
+
+    argv = [
+        "sim",
+        "empty-floor",
+        "--sensor",
+        "ideal",
+        "--goal",
+        "1.5,0.5",
+        "--duration",
+        "30",
+        "--no-movie",
+        "--quiet",
+        "--json",
+        "--out",
+        str(tmp_path),
+        "--set",
+        "rig.width_px=64",
+        "--set",
+        "rig.height_px=48",
+    ]
+    assert main(argv) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["sensor"] == "ideal" and m["goal"]["reached"] and m["end_reason"] == "goal"
+    assert main(["sim", "--goal", "1", "--duration", "1"]) == 2
+    assert "--goal: expected X,Y" in capsys.readouterr().err

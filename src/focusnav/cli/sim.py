@@ -77,6 +77,19 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--no-movie", action="store_true", help="skip the animated GIF")
     p.add_argument(
+        "--sensor",
+        default="dff",
+        metavar="dff|ideal|sonar",
+        help="what the controller reads: depth from focus (default) or a baseline "
+        "(ideal coarse depth, the Nomad's sonar ring); see focusnav.sim.sensors",
+    )
+    p.add_argument(
+        "--goal",
+        default=None,
+        metavar="X,Y",
+        help="goal-seeking mode: drive to (X, Y) m, avoiding with the paper's law",
+    )
+    p.add_argument(
         "--bag",
         metavar="OUT",
         help="also record the run as a rosbag2 MCAP bag OUT (cameras, depth map, "
@@ -116,6 +129,12 @@ def run(args: argparse.Namespace) -> int:
     kw: dict[str, Any] = {}
     if args.fault:
         kw["faults"] = list(args.fault)
+    if args.goal is not None:
+        try:
+            gx, gy = (float(v) for v in args.goal.split(","))
+        except ValueError:
+            raise ConfigError(f"--goal: expected X,Y in metres, got {args.goal!r}") from None
+        kw["goal"] = (gx, gy)
     recorder = None
     if args.bag:
         from focusnav.io.bags import SimBagRecorder
@@ -128,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             progress=not args.quiet,
             movie_frames=0 if args.no_movie else 120,
+            sensor=args.sensor,
             **kw,
         )
     finally:
