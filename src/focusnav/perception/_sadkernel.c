@@ -121,23 +121,6 @@ static void one_image_u8(image_t im, const plan_t *pl, uint64_t *acc, uint64_t *
     const npy_intp *re = pl->re, *ce = pl->ce;
     const int cols = pl->cols;
     const npy_intp width = ce[cols];
-    /* An image with no clipped pixel at all (the usual case) skips every count; one
-     * min/max pass over the whole image decides. */
-    int any_clipped = pl->all_clipped;
-    if (!any_clipped) {
-        long mn = 255, mx = 0;
-        if (im.row_stride == width) {
-            minmax_u8((const uint8_t *)im.base, width * re[pl->rows], &mn, &mx);
-        } else {
-            for (npy_intp y = 0; y < re[pl->rows]; y++) {
-                long a, b;
-                minmax_u8((const uint8_t *)(im.base + y * im.row_stride), width, &a, &b);
-                mn = a < mn ? a : mn;
-                mx = b > mx ? b : mx;
-            }
-        }
-        any_clipped = (mn <= pl->dark || mx >= pl->sat);
-    }
     for (int r = 0; r < pl->rows; r++) {
         const npy_intp y0 = re[r], y1 = re[r + 1];
         memset(acc, 0, sizeof(uint64_t) * (size_t)cols);
@@ -161,7 +144,9 @@ static void one_image_u8(image_t im, const plan_t *pl, uint64_t *acc, uint64_t *
                     acc[c] += sad_u8(q + x0, p + x0, ce[c + 1] - x0);
                 }
             }
-            if (any_clipped && !pl->all_clipped) {
+            /* A row with no clipped pixel (the usual case) skips the per-region count; the
+             * min/max pass runs after the sums, while the row is still in L1. */
+            if (!pl->all_clipped) {
                 long mn, mx;
                 minmax_u8(p, width, &mn, &mx);
                 if (mn <= pl->dark || mx >= pl->sat)
