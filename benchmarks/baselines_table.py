@@ -33,9 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the metrics here")
     args = p.parse_args(argv)
-    names = (
-        args.scenarios.split(",") if args.scenarios else [s["name"] for s in list_scenarios()]
-    )
+    names = args.scenarios.split(",") if args.scenarios else [s["name"] for s in list_scenarios()]
     sensors = args.sensors.split(",")
     overrides = parse_overrides(args.overrides)
     results: dict[str, dict[str, Any]] = {}
@@ -44,13 +42,21 @@ def main(argv: list[str] | None = None) -> int:
         for sensor in sensors:
             sc = load_scenario(name, overrides=overrides)
             t0 = time.perf_counter()
-            m = simulate(sc, duration_s=args.duration, seed=args.seed, sensor=sensor,
-                         snapshots=0, movie_frames=0).metrics
+            m = simulate(
+                sc,
+                duration_s=args.duration,
+                seed=args.seed,
+                sensor=sensor,
+                snapshots=0,
+                movie_frames=0,
+            ).metrics
             results[name][sensor] = m
             print(f"{name} {sensor}: {time.perf_counter() - t0:.0f} s wall", file=sys.stderr)
-    head = "| scenario | " + " | ".join(
-        f"{s}: collisions / falls / contacts per h / speed m/s" for s in sensors
-    ) + " |"
+    head = (
+        "| scenario | "
+        + " | ".join(f"{s}: collisions / falls / contacts per h / speed m/s" for s in sensors)
+        + " |"
+    )
     print(head)
     print("|---|" + "---|" * len(sensors))
     for name in names:
@@ -64,8 +70,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {name} | " + " | ".join(cells) + " |")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"duration_s": args.duration, "seed": args.seed, "overrides": overrides,
-                       "results": results}, fh, indent=2)
+            json.dump(
+                {
+                    "duration_s": args.duration,
+                    "seed": args.seed,
+                    "overrides": overrides,
+                    "results": results,
+                },
+                fh,
+                indent=2,
+            )
     return 0
 
 
