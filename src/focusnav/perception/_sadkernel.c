@@ -24,7 +24,8 @@
  *
  * Differences are taken in int, so uint8 cannot wrap. The inner loops are written in
  * the shape gcc -O3 turns into packed sum-of-absolute-differences instructions
- * (psadbw on x86-64, uabal/udot on aarch64); plain C99, no intrinsics.
+ * (psadbw on x86-64; gcc has the same sum-of-absolute-differences pattern for aarch64
+ * NEON); plain C99, no intrinsics.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
