@@ -8,6 +8,7 @@ from setuptools import Extension, setup
 EXTENSIONS = [
     # (module name, C source)
     ("focusnav.perception._sadkernel", "src/focusnav/perception/_sadkernel.c"),
+    ("focusnav.sim.render._ckernel", "src/focusnav/sim/render/_ckernel.c"),
 ]
 
 setup(

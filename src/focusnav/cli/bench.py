@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["BENCHMARKS", "perception_bench", "register", "run"]
+__all__ = ["BENCHMARKS", "perception_bench", "register", "render_bench", "run"]
 
 
 def perception_bench(quick: bool) -> dict[str, Any]:
@@ -23,8 +23,15 @@ def perception_bench(quick: bool) -> dict[str, Any]:
     return bench(quick=quick)
 
 
+def render_bench(quick: bool) -> dict[str, Any]:
+    """Three-camera 640x480 render vs the straightforward layered version (sim.render._bench)."""
+    from focusnav.sim.render._bench import render_bench as bench
+
+    return bench(quick=quick)
+
+
 #: The benchmarks ``focusnav bench`` runs, in order.
-BENCHMARKS: list[Callable[[bool], dict[str, Any]]] = [perception_bench]
+BENCHMARKS: list[Callable[[bool], dict[str, Any]]] = [perception_bench, render_bench]
 
 
 def register(subparsers: Any) -> None:

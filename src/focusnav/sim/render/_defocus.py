@@ -5,8 +5,8 @@ adjacent layers at most ``step_px`` of blur apart; each pixel's coverage is shar
 the two layers that bracket its dioptre (linear weights, so the blur varies continuously).
 Each layer's premultiplied radiance and coverage are blurred with an anti-aliased disc
 (pillbox, :func:`disc_kernel`) of the layer's blur diameter, composited back to front with
-"over", and the sum is divided by the accumulated coverage. Before blurring, a layer is extended behind the
-nearer layers that hide it (disocclusion fill: a blurred near obstacle reveals the
+"over", and the sum is divided by the accumulated coverage. Before blurring, a layer is
+extended behind the nearer layers that hide it (disocclusion fill: a blurred near obstacle reveals the
 background around its outline). Finally a small Gaussian stands in for the lens, pixel and
 analog bandwidth.
 

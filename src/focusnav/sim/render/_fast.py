@@ -1,16 +1,26 @@
-"""Bridge to the C kernel (``_ckernel``): pinhole ray casting and footprint-filtered texturing."""
+"""Bridge to the C kernel (``_ckernel.c``): pinhole ray casting and footprint-filtered texturing.
+
+Same results as the NumPy path (``_raycast``) to rounding; the tests check it.
+"""
 
 from __future__ import annotations
+
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import NDArray
 
 from focusnav.sim.render._camera import Camera, PackedScene
+from focusnav.sim.render._raycast import screen_boxes
+from focusnav.sim.textures import atlas
 
-__all__ = ["available", "cast_and_shade"]
+__all__ = ["available", "cast_and_shade", "cast_hidden"]
 
+_ck: ModuleType | None
 try:
-    from focusnav.sim.render import _ckernel as _ck  # type: ignore[attr-defined]
+    import importlib
+
+    _ck = importlib.import_module("focusnav.sim.render._ckernel")
 except ImportError:  # not built: the NumPy path is used (Renderer(backend="c") refuses)
     _ck = None
 
@@ -20,10 +30,62 @@ def available() -> bool:
     return _ck is not None
 
 
-def cast_and_shade(
-    cam: Camera, packed: PackedScene
-) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """Radiance and axial depth ``(H, W)`` of ``cam`` computed by the C kernel."""
+def _run(
+    cam: Camera, packed: PackedScene, exclude: NDArray[np.int32] | None
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int32]]:
     if _ck is None:
         raise RuntimeError("the C kernel focusnav.sim.render._ckernel is not built")
-    raise NotImplementedError
+    h, w = cam.height, cam.width
+    at = atlas()
+    camv = np.ascontiguousarray(
+        np.concatenate(
+            [cam.centre, cam.forward, cam.right, cam.down, [cam.focal_px, cam.cx, cam.cy]]
+        ),
+        dtype=np.float64,
+    )
+    rad = np.empty((h, w), dtype=np.float32)
+    dep = np.empty((h, w), dtype=np.float32)
+    prim = np.empty((h, w), dtype=np.int32)
+    _ck.cast_shade(
+        camv,
+        w,
+        h,
+        np.ascontiguousarray(packed.boxes, dtype=np.float64),
+        packed.n_boxes,
+        np.ascontiguousarray(packed.cyls, dtype=np.float64),
+        packed.n_prims - packed.n_boxes,
+        np.ascontiguousarray(screen_boxes(cam, packed), dtype=np.int64),
+        np.ascontiguousarray(packed.prim_tex, dtype=np.int32),
+        np.ascontiguousarray(packed.prim_mat, dtype=np.float64),
+        float(packed.sky),
+        at.data,
+        np.ascontiguousarray(at.offset, dtype=np.int64),
+        np.ascontiguousarray(at.size, dtype=np.int64),
+        np.ascontiguousarray(at.n_levels, dtype=np.int64),
+        np.ascontiguousarray(at.texel_m, dtype=np.float64),
+        int(at.offset.shape[1]),
+        None if exclude is None else np.ascontiguousarray(exclude, dtype=np.int32),
+        rad,
+        dep,
+        prim,
+    )
+    return rad, dep, prim
+
+
+def cast_and_shade(
+    cam: Camera, packed: PackedScene
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int32]]:
+    """Radiance, axial depth (``inf`` for sky) and primitive index ``(H, W)`` of ``cam``."""
+    return _run(cam, packed, None)
+
+
+def cast_hidden(
+    cam: Camera, packed: PackedScene, prim: NDArray[np.int32], mask: NDArray[np.bool_]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Radiance and depth of the surface behind the visible one at ``mask`` (NaN elsewhere)."""
+    exclude = np.where(mask & (prim >= 0), prim, -2).astype(np.int32)
+    rad, dep, _ = _run(cam, packed, exclude)
+    keep = exclude >= 0
+    rad2 = np.where(keep, rad.astype(np.float64), np.nan)
+    dep2 = np.where(keep, dep.astype(np.float64), np.nan)
+    return rad2, dep2

@@ -1,0 +1,275 @@
+/* Pinhole ray casting of boxes and vertical cylinders, with footprint-filtered texturing.
+ *
+ * The C twin of _raycast.py (cast_pinhole + radiance_at + TextureAtlas.sample): the same
+ * arithmetic in the same order, one pixel at a time, so the two agree to rounding.
+ * Plain C99; buffers arrive through the buffer protocol (C-contiguous, checked in Python).
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+
+#define EPS 1e-9
+#define NEAR 1e-4
+#define MAX_ANISO 4
+
+typedef struct {
+    const float *data;
+    const int64_t *offset, *size, *nlev;
+    const double *texel;
+    int64_t maxl;
+} Atlas;
+
+static double bilinear(const Atlas *A, int64_t k, double u, double v, int64_t lev) {
+    int64_t n = A->size[k * A->maxl + lev];
+    int64_t base = A->offset[k * A->maxl + lev];
+    double scale = ldexp(1.0, (int)-lev);
+    double x = u * scale - 0.5, y = v * scale - 0.5;
+    double x0 = floor(x), y0 = floor(y);
+    double fx = x - x0, fy = y - y0;
+    int64_t xi = ((int64_t)x0 % n + n) % n, yi = ((int64_t)y0 % n + n) % n;
+    int64_t xj = (xi + 1) % n, yj = (yi + 1) % n;
+    const float *d = A->data + base;
+    double v00 = d[yi * n + xi], v01 = d[yi * n + xj], v10 = d[yj * n + xi], v11 = d[yj * n + xj];
+    double top = v00 + fx * (v01 - v00), bot = v10 + fx * (v11 - v10);
+    return top + fy * (bot - top);
+}
+
+static double sample(const Atlas *A, int64_t k, double s, double t, double fmaj, double fmin,
+                     double ax, double ay) {
+    int64_t nl = A->nlev[k];
+    if (nl == 1) return A->data[A->offset[k * A->maxl]];
+    double tx = A->texel[k];
+    double u = s / tx, v = t / tx, maj = fmaj / tx, mnr = fmin / tx;
+    if (mnr < 1e-6) mnr = 1e-6;
+    double ns = ceil(maj / mnr);
+    if (ns < 1) ns = 1;
+    if (ns > MAX_ANISO) ns = MAX_ANISO;
+    int n = (int)ns;
+    double width = maj / ns > mnr ? maj / ns : mnr;
+    double lev = log2(width > 1.0 ? width : 1.0);
+    if (lev < 0) lev = 0;
+    if (lev > nl - 1.0) lev = nl - 1.0;
+    int64_t l0 = (int64_t)floor(lev);
+    double fl = lev - l0;
+    int64_t l1 = l0 + 1 < nl - 1 ? l0 + 1 : nl - 1;
+    double out = 0.0;
+    for (int j = 0; j < n; j++) {
+        double off = ((j + 0.5) / ns - 0.5) * maj;
+        double uu = u + off * ax, vv = v + off * ay;
+        double a = bilinear(A, k, uu, vv, l0), b = bilinear(A, k, uu, vv, l1);
+        out += (a + fl * (b - a)) / ns;
+    }
+    return out;
+}
+
+static double hit_box(const double *o, const double *d, const double *b, int *face) {
+    double x = b[0], y = b[1], hx = b[2], hy = b[3], z0 = b[4], z1 = b[5], c = b[6], s = b[7];
+    double ox = o[0] - x, oy = o[1] - y;
+    double lo[3] = {c * ox + s * oy, -s * ox + c * oy, o[2]};
+    double ld[3] = {c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]};
+    double lob[3] = {-hx, -hy, z0}, hib[3] = {hx, hy, z1};
+    double tn[3], tf[3];
+    for (int a = 0; a < 3; a++) {
+        double q = ld[a];
+        if (fabs(q) < EPS) q = q < 0 ? -EPS : EPS;
+        double inv = 1.0 / q;
+        double t0 = (lob[a] - lo[a]) * inv, t1 = (hib[a] - lo[a]) * inv;
+        tn[a] = t0 < t1 ? t0 : t1;
+        tf[a] = t0 > t1 ? t0 : t1;
+    }
+    int axis = 0;
+    if (tn[1] > tn[axis]) axis = 1;
+    if (tn[2] > tn[axis]) axis = 2;
+    double tnear = tn[axis];
+    double tfar = tf[0] < tf[1] ? tf[0] : tf[1];
+    if (tf[2] < tfar) tfar = tf[2];
+    if (!(tnear <= tfar && tnear > NEAR)) return INFINITY;
+    *face = 2 * axis + (ld[axis] < 0);
+    return tnear;
+}
+
+static double hit_cyl(const double *o, const double *d, const double *cy, int *face) {
+    double x = cy[0], y = cy[1], r = cy[2], z0 = cy[3], z1 = cy[4];
+    double ox = o[0] - x, oy = o[1] - y, oz = o[2];
+    double dx = d[0], dy = d[1], dz = d[2];
+    double a = dx * dx + dy * dy, b = ox * dx + oy * dy, cc = ox * ox + oy * oy - r * r;
+    double disc = b * b - a * cc;
+    double t_side = INFINITY, t_cap = INFINITY;
+    if (disc >= 0 && a > EPS) {
+        double ts = (-b - sqrt(disc)) / a;
+        double zs = oz + ts * dz;
+        if (ts > NEAR && zs >= z0 && zs <= z1) t_side = ts;
+    }
+    if (oz > z1 || oz < z0) {
+        double zc = oz > z1 ? z1 : z0;
+        double q = fabs(dz) < EPS ? EPS : dz;
+        double tc = (zc - oz) / q;
+        double px = ox + tc * dx, py = oy + tc * dy;
+        if (tc > NEAR && px * px + py * py <= r * r) t_cap = tc;
+    }
+    if (t_side <= t_cap) {
+        *face = 6;
+        return t_side;
+    }
+    *face = oz > z1 ? 5 : 4;
+    return t_cap;
+}
+
+typedef struct {
+    const double *boxes, *cyls, *mat;
+    const int32_t *tex;
+    int64_t nb, nc;
+    double sky;
+} Prims;
+
+/* Radiance of the hit (same steps as _raycast.radiance_at). */
+static double shade(const Prims *P, const Atlas *A, const double *o, const double *d, double t,
+                    int64_t pi, int face, const double *du, const double *dv) {
+    double p[3] = {o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
+    double n[3] = {0, 0, 0}, tan[3] = {0, 0, 0}, bit[3] = {0, 0, 0};
+    double s, v = p[2];
+    int top = face == 4 || face == 5;
+    if (top) {
+        n[2] = face == 5 ? 1.0 : -1.0;
+        tan[0] = 1.0;
+        bit[1] = 1.0;
+        s = p[0];
+        v = p[1];
+    } else if (pi < P->nb) {
+        const double *b = P->boxes + 8 * pi;
+        double c = b[6], sn = b[7];
+        double sign = face % 2 == 1 ? 1.0 : -1.0;
+        int alongx = face < 2;
+        n[0] = (alongx ? c : -sn) * sign;
+        n[1] = (alongx ? sn : c) * sign;
+        tan[0] = alongx ? -sn : c;
+        tan[1] = alongx ? c : sn;
+        bit[2] = 1.0;
+        s = tan[0] * p[0] + tan[1] * p[1];
+    } else {
+        const double *cy = P->cyls + 5 * (pi - P->nb);
+        double lx = p[0] - cy[0], ly = p[1] - cy[1], r = cy[2];
+        n[0] = lx / r;
+        n[1] = ly / r;
+        tan[0] = -ly / r;
+        tan[1] = lx / r;
+        double phi = atan2(ly, lx);
+        s = r * fabs(phi);
+        if (phi < 0) {
+            tan[0] = -tan[0];
+            tan[1] = -tan[1];
+        }
+        bit[2] = 1.0;
+    }
+    double nd = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
+    if (fabs(nd) < 1e-12) nd = -1e-12;
+    double jac[2][2];
+    const double *dx[2] = {du, dv};
+    for (int q = 0; q < 2; q++) {
+        double ndx = n[0] * dx[q][0] + n[1] * dx[q][1] + n[2] * dx[q][2];
+        double dp[3];
+        for (int a = 0; a < 3; a++) dp[a] = t * (dx[q][a] - ndx / nd * d[a]);
+        jac[q][0] = tan[0] * dp[0] + tan[1] * dp[1] + tan[2] * dp[2];
+        jac[q][1] = bit[0] * dp[0] + bit[1] * dp[1] + bit[2] * dp[2];
+    }
+    const double *m = P->mat + 4 * pi;
+    double scale = m[2];
+    double a0 = jac[0][0], a1 = jac[0][1], b0 = jac[1][0], b1 = jac[1][1];
+    double aa = a0 * a0 + b0 * b0, bb = a0 * a1 + b0 * b1, cc = a1 * a1 + b1 * b1;
+    double half = 0.5 * (aa + cc);
+    double root = sqrt(0.25 * (aa - cc) * (aa - cc) + bb * bb);
+    double fmaj = sqrt(half + root) / scale;
+    double hm = half - root;
+    double fmin = sqrt(hm > 0 ? hm : 0.0) / scale;
+    double ang = 0.5 * atan2(2 * bb, aa - cc);
+    double mod = sample(A, P->tex[pi], s / scale, v / scale, fmaj, fmin, cos(ang), sin(ang));
+    double sh = 0.8 + 0.2 * n[2] + 0.1 * (0.6 * n[0] + 0.8 * n[1]);
+    double refl = 1.0 + m[1] * mod;
+    refl = m[0] * (refl > 0.02 ? refl : 0.02);
+    return m[3] * sh * refl;
+}
+
+/* cast_shade(cam, W, H, boxes, nb, cyls, nc, bbox, tex, mat, sky,
+ *            data, offset, size, nlev, texel, maxl, exclude_or_None, out_rad, out_dep, out_prim)
+ * cam: 15 doubles (centre, forward, right, down, focal, cx, cy).
+ * exclude (int32 H*W): < -1 skips the pixel, otherwise the primitive to leave out. */
+static PyObject *cast_shade(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_buffer cam, boxes, cyls, bbox, tex, mat, data, offset, size, nlev, texel, excl;
+    Py_buffer orad, odep, oprim;
+    PyObject *exclude_obj;
+    Py_ssize_t W, H, nb, nc, maxl;
+    double sky;
+    if (!PyArg_ParseTuple(args, "y*nny*ny*ny*y*y*dy*y*y*y*y*nOw*w*w*", &cam, &W, &H, &boxes, &nb,
+                          &cyls, &nc, &bbox, &tex, &mat, &sky, &data, &offset, &size, &nlev,
+                          &texel, &maxl, &exclude_obj, &orad, &odep, &oprim))
+        return NULL;
+    const int32_t *ex = NULL;
+    int have_ex = exclude_obj != Py_None;
+    if (have_ex) {
+        if (PyObject_GetBuffer(exclude_obj, &excl, PyBUF_SIMPLE) < 0) return NULL;
+        ex = (const int32_t *)excl.buf;
+    }
+    const double *C = (const double *)cam.buf;
+    Prims P = {(const double *)boxes.buf, (const double *)cyls.buf, (const double *)mat.buf,
+               (const int32_t *)tex.buf, nb, nc, sky};
+    Atlas A = {(const float *)data.buf, (const int64_t *)offset.buf, (const int64_t *)size.buf,
+               (const int64_t *)nlev.buf, (const double *)texel.buf, maxl};
+    const int64_t *bx = (const int64_t *)bbox.buf;
+    float *rad = (float *)orad.buf, *dep = (float *)odep.buf;
+    int32_t *prim = (int32_t *)oprim.buf;
+    const double *o = C, *fw = C + 3, *rt = C + 6, *dn = C + 9;
+    double focal = C[12], ppx = C[13], ppy = C[14];
+    double du[3] = {rt[0] / focal, rt[1] / focal, rt[2] / focal};
+    double dv[3] = {dn[0] / focal, dn[1] / focal, dn[2] / focal};
+    int64_t np_ = nb + nc;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t row = 0; row < H; row++) {
+        double b = (row - ppy) / focal;
+        for (Py_ssize_t col = 0; col < W; col++) {
+            Py_ssize_t idx = row * W + col;
+            int64_t skip = -1;
+            if (have_ex) {
+                if (ex[idx] < -1) continue;
+                skip = ex[idx];
+            }
+            double a = (col - ppx) / focal;
+            double d[3] = {fw[0] + a * rt[0] + b * dn[0], fw[1] + a * rt[1] + b * dn[1],
+                           fw[2] + a * rt[2] + b * dn[2]};
+            double best = INFINITY;
+            int64_t bp = -1;
+            int bf = 0;
+            for (int64_t i = 0; i < np_; i++) {
+                const int64_t *q = bx + 4 * i;
+                if (row < q[0] || row >= q[1] || col < q[2] || col >= q[3] || i == skip) continue;
+                int f = 0;
+                double t = i < nb ? hit_box(o, d, P.boxes + 8 * i, &f)
+                                  : hit_cyl(o, d, P.cyls + 5 * (i - nb), &f);
+                if (t < best) {
+                    best = t;
+                    bp = i;
+                    bf = f;
+                }
+            }
+            prim[idx] = (int32_t)bp;
+            dep[idx] = (float)best;
+            rad[idx] = bp < 0 ? (float)sky : (float)shade(&P, &A, o, d, best, bp, bf, du, dv);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    if (have_ex) PyBuffer_Release(&excl);
+    Py_buffer *all[] = {&cam, &boxes, &cyls, &bbox, &tex, &mat, &data, &offset,
+                        &size, &nlev, &texel, &orad, &odep, &oprim};
+    for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++) PyBuffer_Release(all[i]);
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef methods[] = {
+    {"cast_shade", cast_shade, METH_VARARGS, "Ray cast and shade a pinhole camera."},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ckernel",
+                                    "Ray casting and texturing kernel.", -1, methods};
+
+PyMODINIT_FUNC PyInit__ckernel(void) { return PyModule_Create(&module); }
