@@ -6,9 +6,9 @@ the two layers that bracket its dioptre (linear weights, so the blur varies cont
 Each layer's premultiplied radiance and coverage are blurred with an anti-aliased disc
 (pillbox, :func:`disc_kernel`) of the layer's blur diameter, composited back to front with
 "over", and the sum is divided by the accumulated coverage. Before blurring, a layer is
-extended behind the nearer layers that hide it (disocclusion fill: a blurred near obstacle reveals the
-background around its outline). Finally a small Gaussian stands in for the lens, pixel and
-analog bandwidth.
+extended behind the nearer layers that hide it (disocclusion fill: a blurred near obstacle
+reveals the background around its outline). Finally a small Gaussian stands in for the
+lens, pixel and analog bandwidth.
 
 Two implementations of the same method:
 
@@ -256,7 +256,7 @@ def _composite(
     if valid2 is not None:
         fills = _layer_alphas(np.where(valid2, dio2, -1.0), layers)
     blur = optics.blur_px(layers)
-    if fills is not None:
+    if fills is not None and valid2 is not None:
         # The hidden background shows through a blurred outline where the nearer surface
         # is blurred more than the background; where the background is the more blurred,
         # the rays that pass the outline land beside it, on visible background, and the
