@@ -207,13 +207,34 @@ def _weights(dioptre: F64, layers: F64) -> tuple[NDArray[np.int64], F64]:
     return j, w
 
 
-def _layer_alphas(dioptre: F64, layers: F64) -> list[F32]:
-    j, w = _weights(dioptre, layers)
-    out = []
-    for k in range(layers.size):
-        a = np.where(j == k, 1.0 - w, 0.0) + np.where(j == k - 1, w, 0.0)
-        out.append(a.astype(np.float32))
-    return out
+class _Alphas:
+    """Coverage of each layer, computed on demand inside the rows and columns it can occupy."""
+
+    def __init__(self, dioptre: F64, layers: F64) -> None:
+        self.j, self.w = _weights(dioptre, layers)
+        self.w32 = self.w.astype(np.float32)
+        self.n = layers.size
+        self.rmin, self.rmax = self.j.min(axis=1), self.j.max(axis=1)
+        self.cmin, self.cmax = self.j.min(axis=0), self.j.max(axis=0)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, k: int) -> F32:
+        out = np.zeros(self.j.shape, dtype=np.float32)
+        # a pixel with lower layer j feeds layers j and j + 1
+        rows = np.flatnonzero((self.rmin <= k) & (self.rmax >= k - 1))
+        cols = np.flatnonzero((self.cmin <= k) & (self.cmax >= k - 1))
+        if rows.size == 0 or cols.size == 0:
+            return out
+        sl = (slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1))
+        j, w = self.j[sl], self.w32[sl]
+        out[sl] = np.where(j == k, 1.0 - w, 0.0) + np.where(j == k - 1, w, 0.0)
+        return out
+
+
+def _layer_alphas(dioptre: F64, layers: F64) -> _Alphas:
+    return _Alphas(dioptre, layers)
 
 
 def _bbox(mask: NDArray[np.bool_]) -> tuple[int, int, int, int] | None:
@@ -254,7 +275,8 @@ def _composite(
     alphas = _layer_alphas(dioptre, layers)
     fills: list[F32] | None = None
     if valid2 is not None:
-        fills = _layer_alphas(np.where(valid2, dio2, -1.0), layers)
+        fill_alphas = _layer_alphas(np.where(valid2, dio2, -1.0), layers)
+        fills = [fill_alphas[k] for k in range(layers.size)]
     blur = optics.blur_px(layers)
     if fills is not None and valid2 is not None:
         # The hidden background shows through a blurred outline where the nearer surface
