@@ -6,6 +6,8 @@ via depth from focus" (Robotics and Autonomous Systems, 1997).
 
 from focusnav._util import ConfigError, FocusnavError, InputError
 from focusnav.control import Command, PaperController
+from focusnav.control.goal import GoalSeekingController
+from focusnav.control.sonar import SonarController
 from focusnav.perception import (
     INVALID,
     MEASURES,
@@ -18,6 +20,7 @@ from focusnav.rig import Rig, blur_diameter_m
 from focusnav.safety import SafetyConfig, SafetyMonitor
 from focusnav.sim.run import simulate
 from focusnav.sim.scenarios import list_scenarios, load_scenario
+from focusnav.sim.sonar import SonarRing
 from focusnav.sim.world import WorldBuilder
 
 __version__ = "0.1.0"
@@ -31,11 +34,14 @@ __all__ = [
     "DepthMap",
     "FocusnavError",
     "GainNormalisation",
+    "GoalSeekingController",
     "InputError",
     "PaperController",
     "Rig",
     "SafetyConfig",
     "SafetyMonitor",
+    "SonarController",
+    "SonarRing",
     "WorldBuilder",
     "__version__",
     "blur_diameter_m",

@@ -99,7 +99,17 @@ class SonarController:
 
     Examples
     --------
-    >>> ctl = SonarController(controller=None)  # doctest: +SKIP
+    >>> import numpy as np
+    >>> from focusnav.sim.sonar import SonarReading, SonarRing
+    >>> ring = SonarRing()
+    >>> ranges = np.full(16, 10.0)
+    >>> ranges[1] = 0.3  # something close, 22.5 degrees to the left
+    >>> echo = ranges < 10.0
+    >>> ctl = SonarController(ring=ring)
+    >>> ctl.labels(SonarReading(ranges, echo, ring.azimuth_rad))[0].tolist()
+    [2, 2, 0, 0, 0, 0, 0, 0]
+    >>> ctl.step(SonarReading(ranges, echo, ring.azimuth_rad)).omega < 0  # turn right
+    True
     """
 
     def __init__(
