@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from _safety_synth import FLOOR, SMALL_RIG, SynthStack, defocused
 
+from focusnav import SafetyConfig, SafetyMonitor
 from focusnav.runtime import Pipeline
 from focusnav.sim.faults import DETECTORS, FaultInjector
 
@@ -70,7 +71,11 @@ def soak(steps: int, *, seed: int = 0) -> dict[str, object]:
     obstacle = FLOOR.copy()
     obstacle[:2, 2:5] = 2  # something close high up: the controller slows and turns
     sources.append(SynthStack(obstacle, seed=9))
-    pipe = Pipeline(rig=SMALL_RIG)
+    # Wall-clock compute time is not part of the soak's clock: on a shared machine a
+    # scheduler stall would be a (correct) latency fault with no injected cause.
+    cfg = SafetyConfig(count_compute_latency=False)
+    pipe = Pipeline(rig=SMALL_RIG, monitor=SafetyMonitor(cfg, rig=SMALL_RIG))
+    false_faults: list[tuple[float, tuple[str, ...]]] = []
     t, k = 0.0, 0
     episodes: list[dict[str, object]] = []
     mem: list[int] = []
@@ -96,6 +101,8 @@ def soak(steps: int, *, seed: int = 0) -> dict[str, object]:
                 assert 0.0 <= c.v <= 0.3048 and abs(c.omega) <= 0.5236
                 if r.state == "fault" and detected_at is None:
                     detected_at = t
+                    if t < inj.specs[0].at_s:
+                        false_faults.append((t, r.events))
                 t += DT
                 k += 1
                 if detected_at is not None and t - detected_at > 1.0:
@@ -108,13 +115,14 @@ def soak(steps: int, *, seed: int = 0) -> dict[str, object]:
                 mem.append(tracemalloc.get_traced_memory()[0])
     finally:
         tracemalloc.stop()
-    return {"episodes": episodes, "memory": mem, "steps": k}
+    return {"episodes": episodes, "memory": mem, "steps": k, "false_faults": false_faults}
 
 
 @pytest.mark.slow
 def test_soak_random_faults_all_detected_memory_flat() -> None:
     out = soak(STEPS)
     assert out["steps"] >= STEPS
+    assert out["false_faults"] == []
     eps = out["episodes"]
     assert isinstance(eps, list) and len(eps) >= STEPS // 60
     missed = [

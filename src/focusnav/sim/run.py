@@ -120,10 +120,13 @@ def _build_pipeline(scenario: Scenario, pipeline: Any) -> Any:
     from focusnav.safety import SafetyConfig, SafetyMonitor
 
     r = scenario.robot
+    # The sim runs on simulated time: the wall-clock compute time of a cycle is not latency
+    # here (and counting it would make runs depend on the machine's load).
     limits = {
         "cycle_s": r.cycle_s,
         "v_max_m_s": r.max_speed_m_s,
         "omega_max_rad_s": r.max_omega_rad_s,
+        "count_compute_latency": False,
     }
     cfg = SafetyConfig.from_dict(
         {**limits, **getattr(scenario, "safety", {})},
