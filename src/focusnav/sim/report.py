@@ -175,7 +175,10 @@ def _strip(result: SimResult, path: Path) -> None:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    snaps = sorted(result.snapshots, key=lambda s: s.t)[:6]
+    # the first of each event first, then the evenly spaced moments; at most 6 rows
+    events = [s for s in result.snapshots if s.why][:4]
+    even = [s for s in result.snapshots if not s.why]
+    snaps = sorted(events + even[: max(6 - len(events), 0)], key=lambda s: s.t)
     if not snaps:
         return
     n = snaps[0].images.shape[0]
@@ -193,7 +196,7 @@ def _strip(result: SimResult, path: Path) -> None:
             if r == 0:
                 ax.set_title(f"camera {c} (focus {focus[c]:g} m)", fontsize=8)
             if c == 0:
-                ax.set_ylabel(f"t = {s.t:.1f} s", fontsize=8)
+                ax.set_ylabel(f"t = {s.t:.1f} s" + (f"\n{s.why}" if s.why else ""), fontsize=8)
         ax = axes[r][n]
         ax.set_xticks([])
         ax.set_yticks([])

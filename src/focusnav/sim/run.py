@@ -64,6 +64,7 @@ class Snapshot:
     labels: NDArray[np.int8] | None
     reason: str
     state: str
+    why: str = ""
 
 
 @dataclass
@@ -367,8 +368,11 @@ def simulate(
             new_kinds = (
                 {e.kind for e in rec.events[n_events:]}
                 - firsts
-                - {"doorway_pass", "dropoff_approach"}
+                - {"doorway_pass", "dropoff_approach", "safety"}
             )
+            # ... and the first cycle of each controller reason other than "clear"
+            if raw_reason and raw_reason != "clear" and f"reason:{raw_reason}" not in firsts:
+                new_kinds.add(f"reason:{raw_reason}")
             if k in snap_at or new_kinds:
                 firsts |= new_kinds
                 images = render_now() if images is None else images
@@ -380,6 +384,7 @@ def simulate(
                         labels,
                         str(raw_reason or ""),
                         str(res.state),
+                        ", ".join(sorted(k.removeprefix("reason:") for k in new_kinds)),
                     )
                 )
             if movie_every and k % movie_every == 0:
