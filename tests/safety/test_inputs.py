@@ -210,3 +210,23 @@ def test_global_dimming_down_to_darkness(floor_source) -> None:
             assert r.command.v == 0.0, (k, r)
     assert states[4] == "ok" and states[-1] == "fault"
     assert any(e.kind == "dark" for e in p.monitor.faults)
+
+
+def test_one_lens_obstructed(floor_source) -> None:
+    from focusnav.sim.faults import FaultInjector
+
+    rng = np.random.default_rng(6)
+    inj = FaultInjector(["obstruct:camera=2:at=1.5:fraction=0.7"], n_cameras=3, rng=rng)
+    p = Pipeline(rig=SMALL_RIG)
+    rs = []
+    for k in range(10):
+        frame, stamps = inj.apply(k * DT, floor_source.frame(rng))
+        rs.append(p.step(k * DT, frame, stamps=stamps))
+    # the blob hides the far camera's texture: far cells read medium (a false floor) ...
+    assert [r.state for r in rs[3:7]] == ["ok"] * 4 and (rs[6].depth.labels[2] == 1).all()
+    # ... and the second obstructed stack latches (suspect_cycles = 2): 0.25 s after onset
+    assert all(r.state == "fault" and r.command.v == 0 for r in rs[7:])
+    assert {(e.kind, e.camera) for e in p.monitor.faults} == {
+        ("brightness_mismatch", 2),
+        ("sharpness_collapse", 2),
+    }
