@@ -3,7 +3,10 @@
 Medians over many runs, on one core, against references timed in the same process: a
 memcpy of the same bytes (the physical floor), a plain NumPy implementation and an OpenCV
 composition (``cv2.absdiff`` of shifted views + region sums). Both references are checked
-to return exactly our sharpness first.
+to return exactly our sharpness first. ``depth_map_normalised_ms`` is the same call with a
+per-camera ``GainNormalisation`` (as in the live loop and replay), against
+``pixel_normalised_reference_ms``: correcting every pixel in float64 first, as
+``depth_map`` used to.
 
 Usage::
 

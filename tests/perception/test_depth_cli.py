@@ -140,7 +140,14 @@ def test_perception_bench_reports_the_promised_keys():
     from focusnav.perception._bench import perception_bench
 
     out = perception_bench(quick=True)
-    for key in ("depth_map_ms", "numpy_reference_ms", "opencv_reference_ms", "memcpy_ms"):
+    for key in (
+        "depth_map_ms",
+        "numpy_reference_ms",
+        "opencv_reference_ms",
+        "memcpy_ms",
+        "depth_map_normalised_ms",
+        "pixel_normalised_reference_ms",
+    ):
         assert out[key] > 0
     assert out["opencv_over_depth_map"] == pytest.approx(
         out["opencv_reference_ms"] / out["depth_map_ms"], rel=0.01

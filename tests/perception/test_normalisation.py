@@ -160,3 +160,89 @@ def test_per_camera_affine_response_leaves_labels_unchanged_with_normalisation(a
     got = depth_map(ga * stack + gb, normalisation=norm, **opts)
     np.testing.assert_array_equal(got.labels, ref.labels)
     np.testing.assert_allclose(got.margin, ref.margin, rtol=1e-6)
+
+
+# --------------------------------------------- region-level vs pixel-level normalisation
+def pixel_level_reference(
+    stack: np.ndarray, norm: GainNormalisation, measure: str, grid: tuple[int, int], **opts
+) -> tuple[object, np.ndarray, np.ndarray]:
+    """The original implementation: correct every pixel (float64), then measure.
+
+    Clipping is judged on the raw pixels, non-finite values on the corrected ones, and
+    the noise floor uses ``noise_sigma * gain``. Returns the map, the floor
+    (n, rows, cols) and the corrected region means (n, rows, cols).
+    """
+    from focusnav.perception import _measures
+    from focusnav.perception._depth import _classify, full_scale
+
+    n, h, w = stack.shape
+    re, ce = _measures.region_edges(h, grid[0]), _measures.region_edges(w, grid[1])
+    area = np.diff(re)[:, None] * np.diff(ce)[None, :]
+    fs = full_scale(stack.dtype)
+    sat, dark = fs, 2.0 * fs / 255.0
+    work = norm.apply(stack)
+    sharp = np.stack([_measures.region_sharpness(im, measure, re, ce) for im in work])
+    bad = np.zeros(grid, dtype=bool)
+    for k in range(n):
+        with np.errstate(invalid="ignore"):
+            clipped = (stack[k] >= sat) | (stack[k] <= dark)
+        bad |= _measures.region_counts(clipped, re, ce) > 0.5 * area
+        bad |= _measures.region_counts(~np.isfinite(work[k]), re, ce) > 0
+    means = np.stack([_measures.region_means(im, re, ce) for im in work])
+    floor = _measures.noise_floor(measure, opts["noise_sigma"] * norm.gain, re, ce, means)
+    return _classify(sharp, floor, bad, opts["min_margin"], measure, grid), floor, means
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    measure=st.sampled_from(["sad", "sad_interlaced", "tenengrad", "laplacian", "glvn"]),
+    dtype=st.sampled_from([np.uint8, np.uint16, np.float32, np.float64]),
+    n=st.integers(2, 4),
+    rows=st.integers(1, 3),
+    cols=st.integers(1, 4),
+    extra=st.tuples(st.integers(0, 20), st.integers(0, 20)),
+    gain=st.lists(st.floats(0.5, 2.0), min_size=4, max_size=4),
+    offset=st.lists(st.floats(-30.0, 30.0), min_size=4, max_size=4),
+    noise_sigma=st.sampled_from([0.0, 1.0, 4.0]),
+    min_margin=st.sampled_from([1.0, 1.03]),
+    seed=st.integers(0, 2**16),
+)
+def test_region_level_normalisation_equals_pixel_level(
+    measure, dtype, n, rows, cols, extra, gain, offset, noise_sigma, min_margin, seed
+):
+    rng = np.random.default_rng(seed)
+    h, w = 3 * rows + extra[0], 3 * cols + extra[1]
+    fs = 65535 if dtype == np.uint16 else 255
+    # Full-range texture, or faint texture near the noise floor (so that UNKNOWN is decided).
+    amp = int(rng.choice([fs, 12 * fs // 255, 4 * fs // 255]))
+    level = int(rng.integers(0, fs - amp + 1))
+    stack = (level + rng.integers(0, amp + 1, (n, h, w))).astype(np.float64)
+    # Some images blurred (so labels vary), some pixels clipped (so cells go INVALID).
+    for k in rng.choice(n, size=rng.integers(0, n + 1), replace=False):
+        stack[k] = np.round((stack[k] + np.roll(stack[k], 1, 0) + np.roll(stack[k], 1, 1)) / 3)
+    clip = rng.random((n, h, w)) < rng.choice([0.0, rng.uniform(0.0, 0.8)])
+    stack[clip] = rng.choice([0, fs], size=int(clip.sum()))
+    if dtype in (np.float32, np.float64) and rng.random() < 0.3:
+        stack[rng.integers(n), rng.integers(h), rng.integers(w)] = np.nan
+    stack = stack.astype(dtype)
+    scale = fs / 255.0
+    norm = GainNormalisation(gain=gain[:n], offset=np.array(offset[:n]) * scale)
+    opts = {"noise_sigma": noise_sigma * scale, "min_margin": min_margin}
+
+    ref, floor, means = pixel_level_reference(stack, norm, measure, (rows, cols), **opts)
+    got = depth_map(stack, grid=(rows, cols), measure=measure, normalisation=norm, **opts)
+
+    # Rounding can only decide knife-edge cells: margin at the threshold, sharpness at the
+    # noise floor, or (glvn) a corrected mean at 0.
+    tol = 1e-9
+    s = ref.sharpness
+    edge = np.abs(ref.margin - min_margin) <= tol * min_margin
+    edge |= (np.abs(s - floor) <= tol * np.maximum(np.abs(floor), 1e-300)).any(axis=0)
+    if measure == "glvn":
+        edge |= (np.abs(means) <= tol * fs).any(axis=0)
+    keep = ~edge
+    np.testing.assert_array_equal(got.labels[keep], ref.labels[keep])
+    atol = tol * max(float(np.nanmax(np.abs(s), initial=0.0)), 1.0)
+    np.testing.assert_allclose(got.sharpness, s, rtol=tol, atol=atol, equal_nan=True)
+    finite = keep & np.isfinite(ref.margin) & np.isfinite(got.margin)
+    np.testing.assert_allclose(got.margin[finite], ref.margin[finite], rtol=tol)

@@ -7,7 +7,12 @@ On a 640x480x3 uint8 stack (the paper's frame), ``sad`` measure, 8x5 grid, one c
 - ``opencv_reference``: an OpenCV composition (``cv2.absdiff`` of shifted views, then
   region sums from ``cv2.integral`` tables).
 
-Both references are checked to give exactly our sharpness before they are timed.
+Both references are checked to give exactly our sharpness before they are timed. With a
+per-camera :class:`~focusnav.perception.GainNormalisation` (the live loop's and replay's
+case), ``depth_map_normalised`` is timed against ``pixel_normalised_reference``: correcting
+every pixel first (``GainNormalisation.apply``, float64) and measuring the float stack,
+which is what ``depth_map`` did before the correction moved to the region sums; the two
+are checked to agree to float rounding.
 """
 
 from __future__ import annotations
@@ -15,10 +20,13 @@ from __future__ import annotations
 import platform
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from focusnav.perception._depth import DepthMap
 
 __all__ = ["numpy_reference", "opencv_reference", "perception_bench"]
 
@@ -97,12 +105,15 @@ def perception_bench(*, quick: bool = False) -> dict[str, Any]:
     dict
         ``depth_map_ms``, ``memcpy_ms``, ``numpy_reference_ms``, ``opencv_reference_ms``,
         ``opencv_over_depth_map``, ``numpy_over_depth_map``, ``depth_map_over_memcpy``,
-        ``goal_ms``, ``goal_met``, and a description of the run.
+        ``depth_map_normalised_ms``, ``pixel_normalised_reference_ms``,
+        ``pixel_normalised_over_depth_map_normalised``, ``goal_ms``, ``goal_met``, and a
+        description of the run.
     """
     import cv2
 
     from focusnav.perception._depth import _geometry, depth_map
     from focusnav.perception._example import example_stack
+    from focusnav.perception._normalise import GainNormalisation
 
     repeats = 500 if quick else 4000
     ref_repeats = 50 if quick else 400
@@ -112,6 +123,16 @@ def perception_bench(*, quick: bool = False) -> dict[str, Any]:
     for name, ref in (("numpy", numpy_reference), ("opencv", opencv_reference)):
         if not np.array_equal(ref(stack, re, ce), ours.sharpness):  # pragma: no cover
             raise RuntimeError(f"{name} reference disagrees with depth_map; benchmark void")
+    norm = GainNormalisation(gain=np.array([1.0, 1.05, 0.97]), offset=np.array([0.0, -1.5, 2.25]))
+
+    def pixel_normalised() -> DepthMap:
+        return depth_map(norm.apply(stack), grid=(5, 8))
+
+    normed = depth_map(stack, grid=(5, 8), normalisation=norm)
+    if not np.allclose(normed.sharpness, pixel_normalised().sharpness, rtol=1e-12, atol=0):
+        raise RuntimeError(  # pragma: no cover
+            "normalised depth_map disagrees with the pixel-level normalisation; benchmark void"
+        )
 
     rounds = 5 if quick else 20
     threads = cv2.getNumThreads()
@@ -121,6 +142,11 @@ def perception_bench(*, quick: bool = False) -> dict[str, Any]:
         t = _interleaved_medians(
             {
                 "ours": (lambda: depth_map(stack, grid=(5, 8)), repeats // rounds),
+                "ours_norm": (
+                    lambda: depth_map(stack, grid=(5, 8), normalisation=norm),
+                    repeats // rounds,
+                ),
+                "pixel_norm": (pixel_normalised, max(ref_repeats // (4 * rounds), 1)),
                 "copy": (lambda: np.copyto(buf, stack), repeats // rounds),
                 "numpy": (lambda: numpy_reference(stack, re, ce), max(ref_repeats // rounds, 1)),
                 "opencv": (lambda: opencv_reference(stack, re, ce), max(ref_repeats // rounds, 1)),
@@ -130,6 +156,7 @@ def perception_bench(*, quick: bool = False) -> dict[str, Any]:
     finally:
         cv2.setNumThreads(threads)
     t_ours, t_copy, t_np, t_cv = t["ours"], t["copy"], t["numpy"], t["opencv"]
+    t_norm, t_pix = t["ours_norm"], t["pixel_norm"]
     return {
         "benchmark": "depth_map 640x480x3 uint8, measure sad, grid 5x8, one core",
         "repeats": repeats,
@@ -142,6 +169,9 @@ def perception_bench(*, quick: bool = False) -> dict[str, Any]:
         "opencv_over_depth_map": round(t_cv / t_ours, 2),
         "numpy_over_depth_map": round(t_np / t_ours, 2),
         "depth_map_over_memcpy": round(t_ours / t_copy, 2),
+        "depth_map_normalised_ms": round(t_norm, 5),
+        "pixel_normalised_reference_ms": round(t_pix, 5),
+        "pixel_normalised_over_depth_map_normalised": round(t_pix / t_norm, 1),
         "goal_ms": GOAL_MS,
         "goal_opencv_ratio": GOAL_OPENCV_RATIO,
         "goal_met": bool(t_ours <= GOAL_MS and t_cv / t_ours >= GOAL_OPENCV_RATIO),

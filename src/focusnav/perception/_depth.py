@@ -278,8 +278,12 @@ def depth_map(
         Focus measure, one of :data:`MEASURES` (see :mod:`focusnav.perception._measures`
         for the exact terms of each and which pixel pairs belong to a region).
     normalisation : GainNormalisation, optional
-        Per-camera gain/offset correction applied before measuring (saturation and
-        darkness are judged on the raw pixels).
+        Per-camera correction ``gain[k] * I + offset[k]``; the result is that of measuring
+        the corrected images. It is applied exactly to the region statistics (the
+        difference measures scale by ``gain`` or, for ``tenengrad``, ``gain**2``, the
+        offset cancelling; ``glvn`` uses the corrected region mean and variance), so the
+        pixels are never converted. Saturation, darkness and non-finite values are judged
+        on the raw pixels.
     **options
         noise_sigma : float, DN, default 1.0
             Sensor noise; a cell is UNKNOWN when every image's sharpness is below the
@@ -332,7 +336,12 @@ def depth_map(
     sat = fs if opts["saturation_level"] is None else opts["saturation_level"]
     dark = 2.0 * fs / 255.0 if opts["dark_level"] is None else opts["dark_level"]
 
-    if normalisation is None and measure in _C_MEASURES and dtype.kind == "u":
+    if normalisation is not None and normalisation.n_cameras != n:
+        raise InputError(
+            f"images: this normalisation is for {normalisation.n_cameras} cameras, got {n} images"
+        )
+
+    if measure in _C_MEASURES and dtype.kind == "u":
         # Fast path: one pass of the C kernel over each image gives both the region sums
         # and the clipped-pixel counts.
         imgs: Any = stack
@@ -349,17 +358,28 @@ def depth_map(
             imgs, re, ce, _C_MEASURES[measure], dark_i, sat_i, opts["max_clipped_fraction"]
         )
         floor = _unit_floor(h, w, rows, cols, measure)
-        labels, margin = kernel.classify(sharp, floor, bad, opts["min_margin"], opts["noise_sigma"])
-        return DepthMap._trusted(labels, sharp, margin, measure, (rows, cols))
+        if normalisation is None:
+            labels, margin = kernel.classify(
+                sharp, floor, bad, opts["min_margin"], opts["noise_sigma"]
+            )
+            return DepthMap._trusted(labels, sharp, margin, measure, (rows, cols))
+        # Normalised: sad of g * I + o is g * sad(I) (the offset cancels in differences), so
+        # the correction is applied to the region sums and the pixels stay uint8/uint16.
+        g = normalisation.gain[:, None, None]
+        return _classify(
+            sharp * g,
+            floor * (opts["noise_sigma"] * g),
+            bad,
+            opts["min_margin"],
+            measure,
+            (rows, cols),
+        )
 
-    sigma = np.full(n, opts["noise_sigma"], dtype=np.float64)
-    if normalisation is not None:
-        work: Sequence[NDArray[Any]] | NDArray[np.float64] = normalisation.apply(stack)
-        sigma = sigma * normalisation.gain
-    else:
-        work = stack
+    # NumPy/OpenCV path, on the raw pixels: clipping and non-finite values are judged on
+    # them, and a normalisation is applied to the region statistics afterwards.
     max_clipped = opts["max_clipped_fraction"] * area
     sharp = np.empty((n, rows, cols), dtype=np.float64)
+    means = np.empty((n, rows, cols), dtype=np.float64) if measure == "glvn" else None
     bad = np.zeros((rows, cols), dtype=bool)
     for k in range(n):
         raw = stack[k]
@@ -367,13 +387,29 @@ def depth_map(
             clipped_k = (raw >= sat) | (raw <= dark)
         if clipped_k.any():
             bad |= _measures.region_counts(clipped_k, re, ce) > max_clipped
-        sharp[k] = _measures.region_sharpness(work[k], measure, re, ce)
-        if work[k].dtype.kind == "f":
-            nonfinite = ~np.isfinite(work[k])
+        if raw.dtype.kind == "f":
+            nonfinite = ~np.isfinite(raw)
             if nonfinite.any():
                 bad |= _measures.region_counts(nonfinite, re, ce) > 0
-    if measure == "glvn":
-        means = np.stack([_measures.region_means(work[k], re, ce) for k in range(n)])
+        if means is None:
+            sharp[k] = _measures.region_sharpness(raw, measure, re, ce)
+        else:  # glvn: variance (DN**2) for now, the ratio below
+            means[k], sharp[k] = _measures.region_moments(raw, re, ce)
+    sigma = np.full(n, opts["noise_sigma"], dtype=np.float64)
+    if normalisation is not None:
+        # Exact for an affine correction g * I + o: region sums of differences scale by
+        # g ** GAIN_POWER; the mean becomes g * mean + o and the variance g**2 * var.
+        g = normalisation.gain[:, None, None]
+        sigma = sigma * normalisation.gain
+        with np.errstate(invalid="ignore", over="ignore"):
+            if means is None:
+                sharp *= g ** _measures.GAIN_POWER[measure]
+            else:
+                means = means * g + normalisation.offset[:, None, None]
+                sharp *= g * g
+    if means is not None:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            sharp = _measures.glvn_of_moments(means, sharp)
         floor = _measures.noise_floor(measure, sigma, re, ce, means)
     else:
         floor = _measures.noise_floor(measure, sigma, re, ce)

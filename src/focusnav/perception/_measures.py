@@ -39,16 +39,25 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "GAIN_POWER",
     "MEASURES",
+    "glvn_of_moments",
     "noise_floor",
     "region_counts",
     "region_edges",
     "region_means",
+    "region_moments",
     "region_sharpness",
 ]
 
 #: Names of the focus measures, in the order the documentation lists them.
 MEASURES: tuple[str, ...] = ("sad", "sad_interlaced", "tenengrad", "laplacian", "glvn")
+
+#: How the difference-based measures scale under an affine response ``g * I + o``: by
+#: ``g ** GAIN_POWER[measure]`` (their terms are linear in pixel differences, so ``o``
+#: cancels; Sobel energy is squared). ``glvn`` is not in it: it needs the offset too
+#: (see :func:`region_moments`).
+GAIN_POWER: dict[str, int] = {"sad": 1, "sad_interlaced": 1, "tenengrad": 2, "laplacian": 1}
 
 Array = NDArray[np.float64]
 
@@ -138,7 +147,7 @@ def _laplacian(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> A
     return _interior(lx, re, ce)
 
 
-def _glvn(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
+def _moments(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> tuple[Array, Array]:
     f = np.asarray(a, dtype=np.float64)
     h = np.diff(re).astype(np.float64)
     w = np.diff(ce).astype(np.float64)
@@ -149,12 +158,19 @@ def _glvn(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
     mean_g = _sum_regions(g, re[:-1], ce[:-1]) / count
     np.multiply(g, g, out=g)
     var = _sum_regions(g, re[:-1], ce[:-1]) / count - mean_g * mean_g
-    mean = mean_g + shift
-    var = np.maximum(var, 0.0)
+    return mean_g + shift, np.maximum(var, 0.0)
+
+
+def glvn_of_moments(mean: Array, var: Array) -> Array:
+    """``var / mean`` where ``mean > 0``, else ``nan`` (the ``glvn`` measure)."""
     out = np.full_like(mean, np.nan)
     ok = mean > 0
     out[ok] = var[ok] / mean[ok]
     return out
+
+
+def _glvn(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
+    return glvn_of_moments(*_moments(a, re, ce))
 
 
 _IMPL: dict[str, Callable[[NDArray[Any], NDArray[np.intp], NDArray[np.intp]], Array]] = {
@@ -246,6 +262,19 @@ def region_means(
     w = np.diff(col_edges).astype(np.float64)[None, :]
     with np.errstate(invalid="ignore", over="ignore"):
         return _sum_regions(image, row_edges[:-1], col_edges[:-1]) / (h * w)
+
+
+def region_moments(
+    image: NDArray[Any], row_edges: NDArray[np.intp], col_edges: NDArray[np.intp]
+) -> tuple[Array, Array]:
+    """Mean (DN) and population variance (DN**2) of each region, each (rows, cols).
+
+    Under ``g * I + o`` they become ``g * mean + o`` and ``g**2 * var``, so the ``glvn`` of
+    a corrected image follows from the raw image's moments (:func:`glvn_of_moments`).
+    ``nan`` where the region holds non-finite pixels.
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        return _moments(_work(image), row_edges, col_edges)
 
 
 def region_counts(
