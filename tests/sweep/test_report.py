@@ -83,6 +83,13 @@ def test_plan_splits_hours_and_grows_by_seeds() -> None:
     assert small <= big  # a longer run reuses every episode of a shorter one
     with pytest.raises(ConfigError, match="--hours"):
         plan(0)
+    # fixed overrides reach every episode; a key an experiment sweeps keeps its sweep
+    low = plan(0.5, overrides={"rig.width_px": 160, "world.crowds[0].count": 5})
+    for s in low:
+        for ep in s.episodes():
+            assert ep.overrides["rig.width_px"] == 160
+    mc_low = next(s for s in low if s.label == "memorial-court")
+    assert {ep.overrides["world.crowds[0].count"] for ep in mc_low.episodes()} == {20, 30, 40}
 
 
 # ------------------------------------------------------------------ verdicts

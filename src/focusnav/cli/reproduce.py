@@ -56,6 +56,10 @@ def register(subparsers: Any) -> None:
         "--pictures", type=int, default=1, metavar="N",
         help="failures replayed and pictured per claim not reproduced (default 1; 0: none)",
     )  # fmt: skip
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE",
+        help="simulator override for every episode (repeatable), e.g. rig.width_px=320",
+    )  # fmt: skip
     p.add_argument("--episode-fn", metavar="MODULE:FUNCTION", help=argparse.SUPPRESS)
     p.add_argument(
         "--report-only", action="store_true", help="rewrite the report from stored results"
@@ -66,7 +70,7 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from focusnav.sweep import DEFAULT_EPISODE_FN
+    from focusnav.sweep import DEFAULT_EPISODE_FN, parse_set
     from focusnav.sweep._reproduce import reproduce
 
     if args.hours is None:
@@ -76,6 +80,11 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(
                 f"--{name.replace('_', '-')}: expected >= 0, got {getattr(args, name)}"
             )
+    overrides = {}
+    for key, values in parse_set(args.set).items():
+        if len(values) != 1:
+            raise ConfigError(f"--set {key}: reproduce takes one value per key, got {values!r}")
+        overrides[key] = values[0]
     command = "focusnav " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else ""
     if "reproduce" not in command:
         command = ""
@@ -93,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         command=command,
         report_only=args.report_only,
+        overrides=overrides,
     )
     verdicts = summary["verdicts"]
     if args.json:

@@ -88,12 +88,16 @@ def plan(
     episode_s: float = 600.0,
     experiments: Sequence[Experiment] = EXPERIMENTS,
     fn: str = DEFAULT_EPISODE_FN,
+    overrides: Mapping[str, ParamValue] | None = None,
 ) -> list[SweepSpec]:
     """Split ``hours`` of simulated time over the experiments, in episodes of ``episode_s``.
 
     Each experiment gets ``ceil(hours * share * 3600 / (episode_s * combos))`` seeds
     (at least one), starting at seed 0, so a longer run reuses every episode of a shorter
     one (same keys) and only adds seeds.
+
+    ``overrides`` (one value per key, e.g. a lower resolution for a smoke run) apply to
+    every episode, except a key the experiment itself sweeps.
 
     Returns
     -------
@@ -112,6 +116,15 @@ def plan(
         n = max(1, math.ceil(hours * ex.share * 3600.0 / (episode_s * combos) - 1e-9))
         specs.append(SweepSpec([ex.scenario], range(n), episode_s, ex.params, fn=fn, label=ex.key))
     return specs
+
+
+def with_overrides(
+    params: Mapping[str, Sequence[ParamValue]], overrides: Mapping[str, ParamValue] | None
+) -> dict[str, Sequence[ParamValue]]:
+    """``params`` plus each override as a one-value parameter (swept keys win)."""
+    out: dict[str, Sequence[ParamValue]] = {k: [v] for k, v in (overrides or {}).items()}
+    out.update(params)
+    return out
 
 
 # ------------------------------------------------------------------ claims

@@ -5,11 +5,12 @@ from __future__ import annotations
 import contextlib
 import subprocess
 import time
+from collections.abc import Mapping
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from focusnav.sweep._experiments import evaluate, plan
+from focusnav.sweep._experiments import evaluate, plan, with_overrides
 from focusnav.sweep._report import (
     SENSITIVITY_DROPOFF_LABEL,
     SENSITIVITY_LABEL,
@@ -19,7 +20,7 @@ from focusnav.sweep._report import (
     write_report,
 )
 from focusnav.sweep._run import SweepSummary, cluster, run_sweep
-from focusnav.sweep._spec import DEFAULT_EPISODE_FN, SweepSpec
+from focusnav.sweep._spec import DEFAULT_EPISODE_FN, ParamValue, SweepSpec
 from focusnav.sweep._store import load_results
 
 __all__ = ["ReproductionSummary", "reproduce", "sensitivity_plan"]
@@ -42,7 +43,10 @@ DROPOFF_VALUES: dict[str, tuple[float, ...]] = {
 
 
 def sensitivity_plan(
-    *, dropoff_seeds: int = 2, dropoff_episode_s: float = 180.0
+    *,
+    dropoff_seeds: int = 2,
+    dropoff_episode_s: float = 180.0,
+    overrides: Mapping[str, ParamValue] | None = None,
 ) -> list[SweepSpec]:
     """The sensitivity sweeps.
 
@@ -53,6 +57,8 @@ def sensitivity_plan(
       ``dropoff_episode_s`` each (seeds from 1000, apart from the main experiment's);
     - a plain painted wall against the default brick wall, 2.5 m ahead on ``empty-floor``
       (30 s each).
+
+    ``overrides`` apply to every episode except where a spec sweeps the same key.
     """
     specs = [
         SweepSpec(["empty-floor"], [0], 0.25, FLOOR_GRID, fn=FLOOR_FN, label=SENSITIVITY_LABEL),
@@ -83,7 +89,11 @@ def sensitivity_plan(
             label=SENSITIVITY_WALL_LABEL,
         )
     )
-    return specs
+    return [
+        SweepSpec(s.scenarios, s.seeds, s.duration_s, with_overrides(dict(s.params), overrides),
+                  fn=s.fn, label=s.label)
+        for s in specs
+    ]  # fmt: skip
 
 
 class ReproductionSummary(dict[str, Any]):
@@ -115,6 +125,7 @@ def reproduce(
     progress: bool = True,
     command: str = "",
     report_only: bool = False,
+    overrides: Mapping[str, ParamValue] | None = None,
 ) -> ReproductionSummary:
     """Run the paper's experiments (and the sensitivity sweeps) and write the report.
 
@@ -141,6 +152,8 @@ def reproduce(
         The command line, shown in the report.
     report_only : bool
         Do not run anything: rewrite the report from the stored results.
+    overrides : mapping, optional
+        Simulator overrides for every episode (e.g. another rig); shown in the report.
 
     Returns
     -------
@@ -148,9 +161,11 @@ def reproduce(
     """
     t0 = time.perf_counter()
     started = datetime.now(UTC)
-    specs = plan(hours, episode_s=episode_s, fn=fn)
+    specs = plan(hours, episode_s=episode_s, fn=fn, overrides=overrides)
     if sensitivity:
-        specs += sensitivity_plan(dropoff_seeds=dropoff_seeds, dropoff_episode_s=dropoff_episode_s)
+        specs += sensitivity_plan(
+            dropoff_seeds=dropoff_seeds, dropoff_episode_s=dropoff_episode_s, overrides=overrides
+        )
     outp = Path(out)
     pics: list[dict[str, Any]] = []
     summary: SweepSummary | None = None
@@ -175,6 +190,8 @@ def reproduce(
         "episode_s": f"{episode_s:g} s",
         "wall_time_s": time.perf_counter() - t0 if not report_only else None,
     }
+    if overrides:
+        header["overrides"] = " ".join(f"{k}={v}" for k, v in sorted(overrides.items()))
     commit = _commit()
     if commit:
         header["commit"] = commit
