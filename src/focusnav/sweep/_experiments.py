@@ -114,7 +114,8 @@ def plan(
         for vals in ex.params.values():
             combos *= len(vals)
         n = max(1, math.ceil(hours * ex.share * 3600.0 / (episode_s * combos) - 1e-9))
-        specs.append(SweepSpec([ex.scenario], range(n), episode_s, ex.params, fn=fn, label=ex.key))
+        params = with_overrides(ex.params, overrides)
+        specs.append(SweepSpec([ex.scenario], range(n), episode_s, params, fn=fn, label=ex.key))
     return specs
 
 
