@@ -8,10 +8,13 @@
 #include <Python.h>
 #include <math.h>
 #include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
 
 #define EPS 1e-9
 #define NEAR 1e-4
 #define MAX_ANISO 4
+#define TILE 16 /* pixels per side of the screen tiles primitives are binned into */
 
 typedef struct {
     const float *data;
@@ -20,23 +23,37 @@ typedef struct {
     int64_t maxl;
 } Atlas;
 
+/* floor() as an integer, exact for |x| < 2**53 (no libm call without SSE4.1). */
+static inline int64_t ifloor(double x) {
+    int64_t i = (int64_t)x;
+    return i - (x < (double)i);
+}
+
+/* Index modulo n (n > 0): a bit mask for the power-of-two tiles, else the general rule. */
+static inline int64_t wrap(int64_t i, int64_t n) {
+    if ((n & (n - 1)) == 0) return i & (n - 1);
+    return (i % n + n) % n;
+}
+
 static double bilinear(const Atlas *A, int64_t k, double u, double v, int64_t lev) {
     int64_t n = A->size[k * A->maxl + lev];
     int64_t base = A->offset[k * A->maxl + lev];
-    double scale = ldexp(1.0, (int)-lev);
+    double scale = 1.0 / (double)((int64_t)1 << lev); /* = ldexp(1, -lev), exactly */
     double x = u * scale - 0.5, y = v * scale - 0.5;
-    double x0 = floor(x), y0 = floor(y);
-    double fx = x - x0, fy = y - y0;
-    int64_t xi = ((int64_t)x0 % n + n) % n, yi = ((int64_t)y0 % n + n) % n;
-    int64_t xj = (xi + 1) % n, yj = (yi + 1) % n;
+    int64_t x0 = ifloor(x), y0 = ifloor(y);
+    double fx = x - (double)x0, fy = y - (double)y0;
+    int64_t xi = wrap(x0, n), yi = wrap(y0, n);
+    int64_t xj = wrap(xi + 1, n), yj = wrap(yi + 1, n);
     const float *d = A->data + base;
     double v00 = d[yi * n + xi], v01 = d[yi * n + xj], v10 = d[yj * n + xi], v11 = d[yj * n + xj];
     double top = v00 + fx * (v01 - v00), bot = v10 + fx * (v11 - v10);
     return top + fy * (bot - top);
 }
 
+/* Footprint-filtered lookup. (ax, ay) is the major axis, needed only for n > 1 probes:
+ * cos2 = cos(2 angle), sin2_sign the sign of sin(2 angle) (the angle is in (-pi/2, pi/2]). */
 static double sample(const Atlas *A, int64_t k, double s, double t, double fmaj, double fmin,
-                     double ax, double ay) {
+                     double cos2, double sin2) {
     int64_t nl = A->nlev[k];
     if (nl == 1) return A->data[A->offset[k * A->maxl]];
     double tx = A->texel[k];
@@ -47,18 +64,28 @@ static double sample(const Atlas *A, int64_t k, double s, double t, double fmaj,
     if (ns > MAX_ANISO) ns = MAX_ANISO;
     int n = (int)ns;
     double width = maj / ns > mnr ? maj / ns : mnr;
-    double lev = log2(width > 1.0 ? width : 1.0);
-    if (lev < 0) lev = 0;
+    double lev = width > 1.0 ? log2(width) : 0.0;
     if (lev > nl - 1.0) lev = nl - 1.0;
-    int64_t l0 = (int64_t)floor(lev);
-    double fl = lev - l0;
+    int64_t l0 = ifloor(lev);
+    double fl = lev - (double)l0;
     int64_t l1 = l0 + 1 < nl - 1 ? l0 + 1 : nl - 1;
+    int two = fl != 0.0 && l1 != l0; /* else a + fl (b - a) is exactly a */
+    double ax = 1.0, ay = 0.0;
+    if (n > 1) {
+        double c2 = cos2 > 1.0 ? 1.0 : (cos2 < -1.0 ? -1.0 : cos2);
+        ax = sqrt(0.5 * (1.0 + c2));
+        ay = copysign(sqrt(0.5 * (1.0 - c2)), sin2);
+    }
     double out = 0.0;
     for (int j = 0; j < n; j++) {
         double off = ((j + 0.5) / ns - 0.5) * maj;
         double uu = u + off * ax, vv = v + off * ay;
-        double a = bilinear(A, k, uu, vv, l0), b = bilinear(A, k, uu, vv, l1);
-        out += (a + fl * (b - a)) / ns;
+        double a = bilinear(A, k, uu, vv, l0);
+        if (two) {
+            double b = bilinear(A, k, uu, vv, l1);
+            a = a + fl * (b - a);
+        }
+        out += a / ns;
     }
     return out;
 }
@@ -182,8 +209,10 @@ static double shade(const Prims *P, const Atlas *A, const double *o, const doubl
     double fmaj = sqrt(half + root) / scale;
     double hm = half - root;
     double fmin = sqrt(hm > 0 ? hm : 0.0) / scale;
-    double ang = 0.5 * atan2(2 * bb, aa - cc);
-    double mod = sample(A, P->tex[pi], s / scale, v / scale, fmaj, fmin, cos(ang), sin(ang));
+    /* major-axis direction at half the angle of (aa - cc, 2 bb): sample() takes its
+     * double-angle cosine and sign instead of atan2/cos/sin */
+    double cos2 = root > 0 ? (aa - cc) / (2.0 * root) : 1.0;
+    double mod = sample(A, P->tex[pi], s / scale, v / scale, fmaj, fmin, cos2, bb);
     double sh = 0.8 + 0.2 * n[2] + 0.1 * (0.6 * n[0] + 0.8 * n[1]);
     double refl = 1.0 + m[1] * mod;
     refl = m[0] * (refl > 0.02 ? refl : 0.02);
@@ -224,9 +253,43 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
     double du[3] = {rt[0] / focal, rt[1] / focal, rt[2] / focal};
     double dv[3] = {dn[0] / focal, dn[1] / focal, dn[2] / focal};
     int64_t np_ = nb + nc;
+    /* bin the primitives' screen boxes into TILE x TILE pixel tiles, in index order (so the
+     * nearest-hit ties go to the lowest index, as when every primitive is tried) */
+    int64_t ntx = (W + TILE - 1) / TILE, nty = (H + TILE - 1) / TILE, nt = ntx * nty;
+    int64_t *start = calloc((size_t)nt + 1, sizeof(int64_t));
+    int64_t total = 0;
+    for (int64_t i = 0; i < np_ && start; i++) {
+        const int64_t *q = bx + 4 * i;
+        if (q[0] >= q[1] || q[2] >= q[3]) continue;
+        for (int64_t ty = q[0] / TILE; ty <= (q[1] - 1) / TILE; ty++)
+            for (int64_t tx = q[2] / TILE; tx <= (q[3] - 1) / TILE; tx++) start[ty * ntx + tx + 1]++;
+    }
+    for (int64_t t = 0; t < nt && start; t++) start[t + 1] += start[t];
+    if (start) total = start[nt];
+    int32_t *list = start ? malloc((size_t)(total > 0 ? total : 1) * sizeof(int32_t)) : NULL;
+    int64_t *fillp = start ? malloc((size_t)nt * sizeof(int64_t)) : NULL;
+    if (!start || !list || !fillp) {
+        free(start);
+        free(list);
+        free(fillp);
+        if (have_ex) PyBuffer_Release(&excl);
+        Py_buffer *all0[] = {&cam, &boxes, &cyls, &bbox, &tex, &mat, &data, &offset,
+                             &size, &nlev, &texel, &orad, &odep, &oprim};
+        for (size_t i = 0; i < sizeof(all0) / sizeof(all0[0]); i++) PyBuffer_Release(all0[i]);
+        return PyErr_NoMemory();
+    }
+    memcpy(fillp, start, (size_t)nt * sizeof(int64_t));
+    for (int64_t i = 0; i < np_; i++) {
+        const int64_t *q = bx + 4 * i;
+        if (q[0] >= q[1] || q[2] >= q[3]) continue;
+        for (int64_t ty = q[0] / TILE; ty <= (q[1] - 1) / TILE; ty++)
+            for (int64_t tx = q[2] / TILE; tx <= (q[3] - 1) / TILE; tx++)
+                list[fillp[ty * ntx + tx]++] = (int32_t)i;
+    }
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t row = 0; row < H; row++) {
         double b = (row - ppy) / focal;
+        const int64_t *trow = start + (row / TILE) * ntx;
         for (Py_ssize_t col = 0; col < W; col++) {
             Py_ssize_t idx = row * W + col;
             int64_t skip = -1;
@@ -240,7 +303,9 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
             double best = INFINITY;
             int64_t bp = -1;
             int bf = 0;
-            for (int64_t i = 0; i < np_; i++) {
+            int64_t t0 = trow[col / TILE], t1 = trow[col / TILE + 1];
+            for (int64_t li = t0; li < t1; li++) {
+                int64_t i = list[li];
                 const int64_t *q = bx + 4 * i;
                 if (row < q[0] || row >= q[1] || col < q[2] || col >= q[3] || i == skip) continue;
                 int f = 0;
@@ -258,6 +323,9 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
         }
     }
     Py_END_ALLOW_THREADS
+    free(start);
+    free(list);
+    free(fillp);
     if (have_ex) PyBuffer_Release(&excl);
     Py_buffer *all[] = {&cam, &boxes, &cyls, &bbox, &tex, &mat, &data, &offset,
                         &size, &nlev, &texel, &orad, &odep, &oprim};
