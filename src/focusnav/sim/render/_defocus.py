@@ -14,7 +14,9 @@ Two implementations of the same method:
 
 * :func:`defocus_reference_layered` -- the straightforward one: every layer filtered over
   the whole frame with ``cv2.filter2D``. The benchmark's reference.
-* :func:`defocus` -- the fast one: the same arithmetic on each layer's bounding box only.
+* :func:`defocus` -- the fast one: the same arithmetic on each layer's window only (the
+  rows and columns its coverage can reach, grown by each filter's reach), so a floor's
+  layers, each a band of rows, cost their band and not the frame.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -261,8 +264,8 @@ def _composite(
     base_sigma_px: float,
     fill: bool,
     hidden: tuple[F32, F64] | None,
-    roi: bool,
 ) -> F32:
+    """The straightforward layered defocus: every per-layer step over the whole frame."""
     valid2 = None
     if fill and hidden is not None:
         rad2, dio2 = hidden
@@ -323,27 +326,199 @@ def _composite(
         if not support.any():
             continue
         kern = disc_kernel(float(blur[k]))
-        if roi:
-            box4 = _bbox(support)
-            assert box4 is not None  # support is non-empty
-            pad = kern.shape[0] // 2
-            r0, r1 = max(box4[0] - pad, 0), min(box4[1] + pad, h)
-            c0, c1 = max(box4[2] - pad, 0), min(box4[3] + pad, w)
-            # filter a window one kernel radius larger still, so the border rule never
-            # reaches the written region
-            R0, R1 = max(r0 - pad, 0), min(r1 + pad, h)
-            C0, C1 = max(c0 - pad, 0), min(c1 + pad, w)
-            inner = (slice(r0 - R0, r1 - R0), slice(c0 - C0, c1 - C0))
-            cb = _filter(np.ascontiguousarray(c[R0:R1, C0:C1]), kern)[inner]
-            ab = _filter(np.ascontiguousarray(a[R0:R1, C0:C1]), kern)[inner]
-            sl = (slice(r0, r1), slice(c0, c1))
-            acc_c[sl] = cb + (1.0 - ab) * acc_c[sl]
-            acc_a[sl] = ab + (1.0 - ab) * acc_a[sl]
-        else:
-            cb = _filter(c, kern)
-            ab = _filter(a, kern)
-            acc_c = cb + (1.0 - ab) * acc_c
-            acc_a = ab + (1.0 - ab) * acc_a
+        cb = _filter(c, kern)
+        ab = _filter(a, kern)
+        acc_c = cb + (1.0 - ab) * acc_c
+        acc_a = ab + (1.0 - ab) * acc_a
+    out = np.asarray(acc_c / np.maximum(acc_a, np.float32(1e-6)), dtype=np.float32)
+    if base_sigma_px > 0:
+        out = np.asarray(
+            cv2.GaussianBlur(out, (0, 0), base_sigma_px, borderType=cv2.BORDER_REFLECT_101),
+            dtype=np.float32,
+        )
+    return out
+
+
+Box = tuple[int, int, int, int]  # (r0, r1, c0, c1), half-open
+_T = TypeVar("_T", bound=np.generic)
+
+
+def _grow(box: Box, pad: int, h: int, w: int) -> Box:
+    return max(box[0] - pad, 0), min(box[1] + pad, h), max(box[2] - pad, 0), min(box[3] + pad, w)
+
+
+def _union(a: Box | None, b: Box | None) -> Box | None:
+    if a is None:
+        return b
+    if b is None:
+        return a
+    return min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3])
+
+
+def _embed(arr: NDArray[_T], src: Box, dst: Box) -> NDArray[_T]:
+    """``arr`` (covering ``src``) on the window ``dst``, zero outside ``src``."""
+    if src == dst:
+        return arr
+    out = np.zeros((dst[1] - dst[0], dst[3] - dst[2]), dtype=arr.dtype)
+    r0, r1 = max(src[0], dst[0]), min(src[1], dst[1])
+    c0, c1 = max(src[2], dst[2]), min(src[3], dst[3])
+    if r0 < r1 and c0 < c1:
+        out[r0 - dst[0] : r1 - dst[0], c0 - dst[2] : c1 - dst[2]] = arr[
+            r0 - src[0] : r1 - src[0], c0 - src[2] : c1 - src[2]
+        ]
+    return out
+
+
+def _sl(box: Box) -> tuple[slice, slice]:
+    return slice(box[0], box[1]), slice(box[2], box[3])
+
+
+class _Bands:
+    """Each layer's coverage on the window of rows and columns it can occupy.
+
+    The same float32 values as :class:`_Alphas`, and the running sums of the coverage of
+    the nearer layers (``suffix``) in closed form: a pixel whose lower layer ``j`` is at
+    least ``m`` is covered ``w + (1 - w)`` by the layers from ``m`` on, one with ``j = m - 1``
+    by ``w``, the others not at all.
+    """
+
+    def __init__(self, dioptre: F64, layers: F64) -> None:
+        j, w = _weights(dioptre, layers)
+        self.j = j
+        self.w32 = w.astype(np.float32)
+        self.one = self.w32 + (np.float32(1.0) - self.w32)
+        self.rmin, self.rmax = j.min(axis=1), j.max(axis=1)
+        self.cmin, self.cmax = j.min(axis=0), j.max(axis=0)
+
+    def box(self, k: int) -> Box | None:
+        rows = np.flatnonzero((self.rmin <= k) & (self.rmax >= k - 1))
+        cols = np.flatnonzero((self.cmin <= k) & (self.cmax >= k - 1))
+        if rows.size == 0 or cols.size == 0:
+            return None
+        return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+
+    def alpha(self, k: int, win: Box) -> F32:
+        j, w = self.j[_sl(win)], self.w32[_sl(win)]
+        return np.asarray(
+            np.where(j == k, 1.0 - w, 0.0) + np.where(j == k - 1, w, 0.0), dtype=np.float32
+        )
+
+    def suffix(self, m: int, win: Box) -> F32:
+        j, w, one = self.j[_sl(win)], self.w32[_sl(win)], self.one[_sl(win)]
+        return np.asarray(
+            np.where(j >= m, one, np.where(j == m - 1, w, np.float32(0.0))), dtype=np.float32
+        )
+
+
+def _composite_banded(
+    radiance: F32,
+    dioptre: F64,
+    optics: DefocusOptics,
+    *,
+    step_px: float,
+    base_sigma_px: float,
+    fill: bool,
+    hidden: tuple[F32, F64] | None,
+) -> F32:
+    """:func:`_composite` with every per-layer step on the layer's own window.
+
+    Outside a layer's window its coverage is zero, so the window (grown by each filter's
+    reach, and again so that the border rule never reaches the written region) gives the
+    full-frame result; only the box filter of the extrapolating fill may round differently.
+    """
+    h, w = radiance.shape
+    valid2 = None
+    if fill and hidden is not None:
+        rad2_full, dio2 = hidden
+        valid2 = np.isfinite(dio2)
+        if not valid2.any():
+            valid2 = None
+    present = dioptre if valid2 is None else np.concatenate([dioptre.ravel(), dio2[valid2]])
+    layers = plan_layers(present, optics, step_px=step_px)
+    bands = _Bands(dioptre, layers)
+    blur = optics.blur_px(layers)
+    n = layers.size
+    if valid2 is not None:
+        # the hidden surface's pixels, their layers, and where it may show (the nearer
+        # surface more blurred than the layer: see _composite)
+        vr, vc = np.nonzero(valid2)
+        j2, w2 = _weights(dio2[vr, vc], layers)
+        w2 = w2.astype(np.float32)
+        r2 = np.asarray(rad2_full[vr, vc], dtype=np.float32)
+        fb2 = optics.blur_px(dioptre[vr, vc])
+    acc_c = np.zeros((h, w), dtype=np.float32)
+    acc_a = np.zeros((h, w), dtype=np.float32)
+    for k in range(n):
+        win = bands.box(k)
+        a = c = None
+        if win is not None:
+            a = bands.alpha(k, win)
+            c = a * radiance[_sl(win)]
+        if valid2 is not None:
+            f = np.where(j2 == k, 1.0 - w2, 0.0) + np.where(j2 == k - 1, w2, 0.0)
+            f[fb2 < blur[k]] = 0.0
+            nz = np.flatnonzero(f)
+            if nz.size:
+                fr, fc = vr[nz], vc[nz]
+                fbox: Box = (int(fr.min()), int(fr.max()) + 1, int(fc.min()), int(fc.max()) + 1)
+                big = _union(win, fbox)
+                assert big is not None
+                if win is None:
+                    a = np.zeros((big[1] - big[0], big[3] - big[2]), dtype=np.float32)
+                    c = np.zeros_like(a)
+                else:
+                    assert a is not None and c is not None
+                    a, c = _embed(a, win, big), _embed(c, win, big)
+                win = big
+                fk = np.zeros_like(a)
+                fk[fr - big[0], fc - big[2]] = f[nz]
+                rk = np.zeros_like(a)
+                rk[fr - big[0], fc - big[2]] = r2[nz]
+                a = a + fk
+                c = c + fk * rk
+        elif fill and k + 2 < n and win is not None:
+            assert a is not None and c is not None
+            pos = a > 0
+            if pos.any():
+                reach = math.ceil(float(blur[k:].max()) / 2.0 + float(blur[k]) / 2.0) + 1
+                g = _grow(win, reach, h, w)
+                se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1, 2 * reach + 1))
+                near_mask = cv2.dilate(_embed(pos.astype(np.uint8), win, g), se) > 0
+                hid = np.where(near_mask, bands.suffix(k + 2, g), np.float32(0.0))
+                if hid.any():
+                    g2 = _grow(win, 2 * reach, h, w)
+                    box = (2 * reach + 1, 2 * reach + 1)
+                    num = cv2.blur(_embed(c, win, g2), box, borderType=cv2.BORDER_REFLECT_101)
+                    den = cv2.blur(_embed(a, win, g2), box, borderType=cv2.BORDER_REFLECT_101)
+                    inner = (slice(g[0] - g2[0], g[1] - g2[0]), slice(g[2] - g2[2], g[3] - g2[2]))
+                    num, den = num[inner], den[inner]
+                    mean = float(c.sum() / max(float(a.sum()), 1e-12))
+                    fillc = np.where(den > 1e-6, num / np.maximum(den, 1e-6), mean)
+                    a = _embed(a, win, g) + hid
+                    c = _embed(c, win, g) + hid * fillc.astype(np.float32)
+                    win = g
+        if win is None or a is None or c is None:
+            continue
+        support = a > 0
+        sbox = _bbox(support)
+        if sbox is None:
+            continue
+        sbox = (sbox[0] + win[0], sbox[1] + win[0], sbox[2] + win[2], sbox[3] + win[2])
+        kern = disc_kernel(float(blur[k]))
+        pad = kern.shape[0] // 2
+        out_box = _grow(sbox, pad, h, w)
+        # filter a window one kernel radius larger still, so the border rule never
+        # reaches the written region
+        filt_box = _grow(out_box, pad, h, w)
+        inner = (
+            slice(out_box[0] - filt_box[0], out_box[1] - filt_box[0]),
+            slice(out_box[2] - filt_box[2], out_box[3] - filt_box[2]),
+        )
+        cb = _filter(_embed(c, win, filt_box), kern)[inner]
+        ab = _filter(_embed(a, win, filt_box), kern)[inner]
+        sl = _sl(out_box)
+        acc_c[sl] = cb + (1.0 - ab) * acc_c[sl]
+        acc_a[sl] = ab + (1.0 - ab) * acc_a[sl]
     out = np.asarray(acc_c / np.maximum(acc_a, np.float32(1e-6)), dtype=np.float32)
     if base_sigma_px > 0:
         out = np.asarray(
@@ -414,7 +589,6 @@ def defocus_reference_layered(
         base_sigma_px=base_sigma_px,
         fill=fill,
         hidden=hidden,
-        roi=False,
     )
 
 
@@ -432,7 +606,7 @@ def defocus(
 
     Parameters and returns as :func:`defocus_reference_layered`.
     """
-    return _composite(
+    return _composite_banded(
         radiance,
         dioptre,
         optics,
@@ -440,5 +614,4 @@ def defocus(
         base_sigma_px=base_sigma_px,
         fill=fill,
         hidden=hidden,
-        roi=True,
     )
