@@ -118,34 +118,45 @@ def screen_boxes(cam: Camera, packed: PackedScene) -> NDArray[np.int64]:
     Empty boxes (``r0 >= r1``) for primitives entirely behind the camera or off screen.
     Primitives reaching behind the camera's plane get the whole image (conservative).
     """
-    out = np.zeros((packed.n_prims, 4), dtype=np.int64)
     h, w = cam.height, cam.width
-    for i in range(packed.n_prims):
-        if i < packed.n_boxes:
-            x, y, hx, hy, z0, z1, c, s = packed.boxes[i]
-            u = np.array([-hx, hx, hx, -hx])
-            v = np.array([-hy, -hy, hy, hy])
-            px, py = x + c * u - s * v, y + s * u + c * v
-        else:
-            x, y, r, z0, z1 = packed.cyls[i - packed.n_boxes]
-            px = x + r * np.array([-1.0, 1.0, 1.0, -1.0])
-            py = y + r * np.array([-1.0, -1.0, 1.0, 1.0])
-        pts = np.concatenate(
-            [np.stack([px, py, np.full(4, z0)], 1), np.stack([px, py, np.full(4, z1)], 1)]
+    # the 8 corners of each primitive's (yawed) footprint box at its bottom and top
+    x, y, hx, hy, z0, z1, c, s = (packed.boxes[:, q : q + 1] for q in range(8))
+    u = np.array([[-1.0, 1.0, 1.0, -1.0]]) * hx
+    v = np.array([[-1.0, -1.0, 1.0, 1.0]]) * hy
+    bx, by = x + c * u - s * v, y + s * u + c * v
+    cx, cy, r, cz0, cz1 = (packed.cyls[:, q : q + 1] for q in range(5))
+    cxs = cx + r * np.array([[-1.0, 1.0, 1.0, -1.0]])
+    cys = cy + r * np.array([[-1.0, -1.0, 1.0, 1.0]])
+    px = np.concatenate([bx, cxs]).reshape(-1, 4)
+    py = np.concatenate([by, cys]).reshape(-1, 4)
+    zlo = np.concatenate([z0, cz0]).reshape(-1, 1)
+    zhi = np.concatenate([z1, cz1]).reshape(-1, 1)
+    n = px.shape[0]
+    pts = np.stack(
+        [
+            np.concatenate([px, px], axis=1),
+            np.concatenate([py, py], axis=1),
+            np.concatenate([np.repeat(zlo, 4, 1), np.repeat(zhi, 4, 1)], axis=1),
+        ],
+        axis=-1,
+    )  # (n, 8, 3)
+    z, col, row = cam.project(pts.reshape(-1, 3))
+    z, col, row = z.reshape(n, 8), col.reshape(n, 8), row.reshape(n, 8)
+    behind = np.all(z <= _NEAR, axis=1)
+    straddle = np.any(z <= _NEAR, axis=1) & ~behind
+    with np.errstate(invalid="ignore"):
+        out = np.stack(
+            [
+                np.clip(np.floor(row.min(axis=1)) - 1, 0, h),
+                np.clip(np.ceil(row.max(axis=1)) + 2, 0, h),
+                np.clip(np.floor(col.min(axis=1)) - 1, 0, w),
+                np.clip(np.ceil(col.max(axis=1)) + 2, 0, w),
+            ],
+            axis=1,
         )
-        z, col, row = cam.project(pts)
-        if np.all(z <= _NEAR):
-            out[i] = (0, 0, 0, 0)
-            continue
-        if np.any(z <= _NEAR):
-            out[i] = (0, h, 0, w)
-            continue
-        r0 = int(np.clip(np.floor(row.min()) - 1, 0, h))
-        r1 = int(np.clip(np.ceil(row.max()) + 2, 0, h))
-        c0 = int(np.clip(np.floor(col.min()) - 1, 0, w))
-        c1 = int(np.clip(np.ceil(col.max()) + 2, 0, w))
-        out[i] = (r0, r1, c0, c1)
-    return out
+    out = np.where(straddle[:, None], np.array([0, h, 0, w]), out)
+    out = np.where(behind[:, None], 0, out)
+    return np.asarray(out, dtype=np.int64)
 
 
 def cast_pinhole(
