@@ -147,6 +147,10 @@ def test_perception_bench_reports_the_promised_keys():
         "memcpy_ms",
         "depth_map_normalised_ms",
         "pixel_normalised_reference_ms",
+        "depth_map_tenengrad_ms",
+        "depth_map_laplacian_ms",
+        "depth_map_glvn_ms",
+        "depth_map_float64_ms",
     ):
         assert out[key] > 0
     assert out["opencv_over_depth_map"] == pytest.approx(

@@ -116,6 +116,44 @@ def test_each_region_equals_the_measure_of_its_crop(measure):
             assert got[r, c] == pytest.approx(brute(crop, measure), rel=1e-12)
 
 
+@settings(max_examples=80, deadline=None)
+@given(
+    measure=st.sampled_from(MEASURES),
+    dtype=st.sampled_from(DTYPES),
+    rows=st.integers(1, 3),
+    cols=st.integers(1, 3),
+    extra=st.tuples(st.integers(0, 8), st.integers(0, 8)),
+    extremes=st.booleans(),
+    seed=st.integers(0, 2**16),
+)
+def test_region_sums_equal_the_definition_for_every_dtype(
+    measure, dtype, rows, cols, extra, extremes, seed
+):
+    # Full-scale values (0 and the maximum side by side) catch any narrow intermediate type.
+    rng = np.random.default_rng(seed)
+    h, w = 3 * rows + extra[0], 3 * cols + extra[1]
+    hi = 65535 if dtype == np.uint16 else 255
+    img = rng.integers(0, hi + 1, (h, w)).astype(np.float64)
+    if extremes:
+        img = np.where(rng.random((h, w)) < 0.5, 0.0, float(hi))
+    if dtype in (np.float32, np.float64):
+        img += np.round(rng.random((h, w)), 2)
+    img = img.astype(dtype)
+    got = sharp_of(img, measure, (rows, cols))
+    re, ce = _measures.region_edges(h, rows), _measures.region_edges(w, cols)
+    for r in range(rows):
+        for c in range(cols):
+            crop = img[re[r] : re[r + 1], ce[c] : ce[c + 1]]
+            if measure == "glvn" and crop.astype(np.float64).mean() <= 0:
+                assert math.isnan(got[r, c])  # documented: nan where the mean is not positive
+                continue
+            want = brute(crop, measure)
+            if dtype in (np.uint8, np.uint16) and measure != "glvn":
+                assert got[r, c] == want  # integer terms: exact
+            else:
+                assert got[r, c] == pytest.approx(want, rel=1e-12, abs=1e-9)
+
+
 def test_every_pixel_in_exactly_one_region():
     rng = np.random.default_rng(2)
     for h, w, rows, cols in [(17, 23, 3, 4), (480, 640, 5, 8), (31, 29, 7, 9)]:

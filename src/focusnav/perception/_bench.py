@@ -106,8 +106,10 @@ def perception_bench(*, quick: bool = False) -> dict[str, Any]:
         ``depth_map_ms``, ``memcpy_ms``, ``numpy_reference_ms``, ``opencv_reference_ms``,
         ``opencv_over_depth_map``, ``numpy_over_depth_map``, ``depth_map_over_memcpy``,
         ``depth_map_normalised_ms``, ``pixel_normalised_reference_ms``,
-        ``pixel_normalised_over_depth_map_normalised``, ``goal_ms``, ``goal_met``, and a
-        description of the run.
+        ``pixel_normalised_over_depth_map_normalised``, ``depth_map_tenengrad_ms``,
+        ``depth_map_laplacian_ms``, ``depth_map_glvn_ms`` (the other measures, uint8),
+        ``depth_map_float64_ms`` (sad on the stack as float64), ``goal_ms``, ``goal_met``,
+        and a description of the run.
     """
     import cv2
 
@@ -139,6 +141,8 @@ def perception_bench(*, quick: bool = False) -> dict[str, Any]:
     cv2.setNumThreads(1)  # one core for everybody
     try:
         buf = np.empty_like(stack)
+        stack_f64 = stack.astype(np.float64)
+        slow = max(ref_repeats // (4 * rounds), 1)  # the NumPy/OpenCV paths, ms each
         t = _interleaved_medians(
             {
                 "ours": (lambda: depth_map(stack, grid=(5, 8)), repeats // rounds),
@@ -146,7 +150,11 @@ def perception_bench(*, quick: bool = False) -> dict[str, Any]:
                     lambda: depth_map(stack, grid=(5, 8), normalisation=norm),
                     repeats // rounds,
                 ),
-                "pixel_norm": (pixel_normalised, max(ref_repeats // (4 * rounds), 1)),
+                "pixel_norm": (pixel_normalised, slow),
+                "tenengrad": (lambda: depth_map(stack, measure="tenengrad"), slow),
+                "laplacian": (lambda: depth_map(stack, measure="laplacian"), slow),
+                "glvn": (lambda: depth_map(stack, measure="glvn"), slow),
+                "float64": (lambda: depth_map(stack_f64), slow),
                 "copy": (lambda: np.copyto(buf, stack), repeats // rounds),
                 "numpy": (lambda: numpy_reference(stack, re, ce), max(ref_repeats // rounds, 1)),
                 "opencv": (lambda: opencv_reference(stack, re, ce), max(ref_repeats // rounds, 1)),
@@ -172,6 +180,10 @@ def perception_bench(*, quick: bool = False) -> dict[str, Any]:
         "depth_map_normalised_ms": round(t_norm, 5),
         "pixel_normalised_reference_ms": round(t_pix, 5),
         "pixel_normalised_over_depth_map_normalised": round(t_pix / t_norm, 1),
+        "depth_map_tenengrad_ms": round(t["tenengrad"], 5),
+        "depth_map_laplacian_ms": round(t["laplacian"], 5),
+        "depth_map_glvn_ms": round(t["glvn"], 5),
+        "depth_map_float64_ms": round(t["float64"], 5),
         "goal_ms": GOAL_MS,
         "goal_opencv_ratio": GOAL_OPENCV_RATIO,
         "goal_met": bool(t_ours <= GOAL_MS and t_cv / t_ours >= GOAL_OPENCV_RATIO),

@@ -341,9 +341,11 @@ def depth_map(
             f"images: this normalisation is for {normalisation.n_cameras} cameras, got {n} images"
         )
 
-    if measure in _C_MEASURES and dtype.kind == "u":
-        # Fast path: one pass of the C kernel over each image gives both the region sums
-        # and the clipped-pixel counts.
+    bad: NDArray[np.bool_]
+    if dtype.kind == "u":
+        # One pass of the C kernel over each image gives the sad region sums and the
+        # clipped-pixel counts; for the other measures only the counts are used (they cost
+        # about as much as reading the pixels once).
         imgs: Any = stack
         if isinstance(stack, np.ndarray):
             if stack.strides[2] != stack.itemsize:
@@ -354,47 +356,56 @@ def depth_map(
         dark_i = max(math.floor(dark), -1)
         sat_i = min(math.ceil(sat), int(fs) + 1)
         kernel = _c_kernel()
-        sharp, _clipped, bad = kernel.region_sad(
-            imgs, re, ce, _C_MEASURES[measure], dark_i, sat_i, opts["max_clipped_fraction"]
+        sharp_c, _clipped, bad = kernel.region_sad(
+            imgs, re, ce, _C_MEASURES.get(measure, 1), dark_i, sat_i, opts["max_clipped_fraction"]
         )
-        floor = _unit_floor(h, w, rows, cols, measure)
-        if normalisation is None:
-            labels, margin = kernel.classify(
-                sharp, floor, bad, opts["min_margin"], opts["noise_sigma"]
+        if measure in _C_MEASURES:
+            floor = _unit_floor(h, w, rows, cols, measure)
+            if normalisation is None:
+                labels, margin = kernel.classify(
+                    sharp_c, floor, bad, opts["min_margin"], opts["noise_sigma"]
+                )
+                return DepthMap._trusted(labels, sharp_c, margin, measure, (rows, cols))
+            # Normalised: sad of g * I + o is g * sad(I) (the offset cancels in
+            # differences), so the correction is applied to the region sums and the pixels
+            # stay uint8/uint16.
+            g = normalisation.gain[:, None, None]
+            return _classify(
+                sharp_c * g,
+                floor * (opts["noise_sigma"] * g),
+                bad,
+                opts["min_margin"],
+                measure,
+                (rows, cols),
             )
-            return DepthMap._trusted(labels, sharp, margin, measure, (rows, cols))
-        # Normalised: sad of g * I + o is g * sad(I) (the offset cancels in differences), so
-        # the correction is applied to the region sums and the pixels stay uint8/uint16.
-        g = normalisation.gain[:, None, None]
-        return _classify(
-            sharp * g,
-            floor * (opts["noise_sigma"] * g),
-            bad,
-            opts["min_margin"],
-            measure,
-            (rows, cols),
-        )
-
-    # NumPy/OpenCV path, on the raw pixels: clipping and non-finite values are judged on
-    # them, and a normalisation is applied to the region statistics afterwards.
-    max_clipped = opts["max_clipped_fraction"] * area
-    sharp = np.empty((n, rows, cols), dtype=np.float64)
-    means = np.empty((n, rows, cols), dtype=np.float64) if measure == "glvn" else None
-    bad = np.zeros((rows, cols), dtype=bool)
-    for k in range(n):
-        raw = stack[k]
-        with np.errstate(invalid="ignore"):
-            clipped_k = (raw >= sat) | (raw <= dark)
-        if clipped_k.any():
-            bad |= _measures.region_counts(clipped_k, re, ce) > max_clipped
-        if raw.dtype.kind == "f":
+    else:
+        # Floats: clipped and non-finite pixels counted here.
+        max_clipped = opts["max_clipped_fraction"] * area
+        bad = np.zeros((rows, cols), dtype=bool)
+        for k in range(n):
+            raw = stack[k]
+            with np.errstate(invalid="ignore"):
+                usable = raw > dark
+                usable &= raw < sat  # False for nan and +-inf too
+            if usable.all():  # the usual case: one test for both kinds
+                continue
+            with np.errstate(invalid="ignore"):
+                clipped_k = (raw >= sat) | (raw <= dark)
+            if clipped_k.any():
+                bad |= _measures.region_counts(clipped_k, re, ce) > max_clipped
             nonfinite = ~np.isfinite(raw)
             if nonfinite.any():
                 bad |= _measures.region_counts(nonfinite, re, ce) > 0
+
+    # NumPy/OpenCV measures, on the raw pixels (clipping and non-finite values are judged
+    # on them); a normalisation is applied to the region statistics afterwards.
+    sharp = np.empty((n, rows, cols), dtype=np.float64)
+    means = np.empty((n, rows, cols), dtype=np.float64) if measure == "glvn" else None
+    for k in range(n):
         if means is None:
-            sharp[k] = _measures.region_sharpness(raw, measure, re, ce)
+            sharp[k] = _measures.region_sharpness(stack[k], measure, re, ce)
         else:  # glvn: variance (DN**2) for now, the ratio below
-            means[k], sharp[k] = _measures.region_moments(raw, re, ce)
+            means[k], sharp[k] = _measures.region_moments(stack[k], re, ce)
     sigma = np.full(n, opts["noise_sigma"], dtype=np.float64)
     if normalisation is not None:
         # Exact for an affine correction g * I + o: region sums of differences scale by

@@ -76,6 +76,26 @@ def _work(image: NDArray[Any]) -> NDArray[Any]:
     return np.asarray(image, dtype=np.float64)
 
 
+def _strips(
+    image: NDArray[Any], row_edges: NDArray[np.intp]
+) -> list[tuple[NDArray[Any], NDArray[np.intp]]]:
+    """One view per row of regions, with its own row edges ``[0, height]``.
+
+    Every term lies inside one region, so each row of regions can be measured on its own;
+    a strip's temporaries stay in cache, which makes the NumPy/OpenCV measures 1.3-3x
+    faster on a 640x480 frame than whole-image passes (they are memory-bound).
+    """
+    return [
+        (image[y0:y1], np.array([0, y1 - y0], dtype=np.intp))
+        for y0, y1 in zip(row_edges[:-1].tolist(), row_edges[1:].tolist(), strict=True)
+    ]
+
+
+def _acc(values: NDArray[Any]) -> type:
+    """Accumulator for region sums: int64 for integer terms (exact), else float64."""
+    return np.int64 if values.dtype.kind in "iu" else np.float64
+
+
 def _sum_regions(
     values: NDArray[Any], row_starts: NDArray[np.intp], col_starts: NDArray[np.intp]
 ) -> Array:
@@ -84,47 +104,80 @@ def _sum_regions(
     return np.asarray(np.add.reduceat(s, col_starts, axis=1), dtype=np.float64)
 
 
+def _bounds(lo: NDArray[np.intp], hi: NDArray[np.intp], size: int) -> NDArray[np.intp]:
+    """``reduceat`` indices whose even-numbered segments are ``[lo[i], hi[i])``."""
+    if np.any(hi <= lo) or np.any(lo[1:] < hi[:-1]) or lo[0] < 0 or hi[-1] > size:
+        raise ValueError("region too small for the measure's terms")  # internal contract
+    idx = np.empty(2 * lo.size, dtype=np.intp)
+    idx[0::2] = lo
+    idx[1::2] = hi
+    # A segment ending at the array's end needs no closing index (and may not have one).
+    return idx[:-1] if idx[-1] == size else idx
+
+
+def _box_sums(
+    values: NDArray[Any],
+    row_lo: NDArray[np.intp],
+    row_hi: NDArray[np.intp],
+    col_lo: NDArray[np.intp],
+    col_hi: NDArray[np.intp],
+) -> Array:
+    """``values[row_lo[r]:row_hi[r], col_lo[c]:col_hi[c]].sum()`` for every (r, c).
+
+    The terms between the boxes are skipped rather than zeroed (no write into ``values``,
+    no strided column pass); integer terms are summed exactly in int64.
+    """
+    acc = _acc(values)
+    ri = _bounds(row_lo, row_hi, values.shape[0])
+    ci = _bounds(col_lo, col_hi, values.shape[1])
+    s = np.add.reduceat(values, ri, axis=0, dtype=acc)[::2]
+    return np.asarray(np.add.reduceat(s, ci, axis=1)[:, ::2], dtype=np.float64)
+
+
 def _sad(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp], lag: int) -> Array:
-    # Horizontal pair (x, x+1) is stored at column x; it straddles an edge when x+1 is a start.
-    # In-place arithmetic: on large frames, fresh temporaries cost more than the maths.
-    dh = np.subtract(a[:, 1:], a[:, :-1])
+    w = _work(a)
+    # Horizontal pair (x, x+1) is stored at column x: inside region c for
+    # ce[c] <= x < ce[c+1] - 1. Vertical pair (y, y+lag) is stored at row y: inside region
+    # r for re[r] <= y < re[r+1] - lag. In-place arithmetic: on large frames, fresh
+    # temporaries cost more than the maths.
+    dh = np.subtract(w[:, 1:], w[:, :-1])
     np.abs(dh, out=dh)
-    dh[:, ce[1:-1] - 1] = 0
-    # Vertical pair (y, y+lag) is stored at row y; it straddles an edge when an edge lies in
-    # (y, y+lag], i.e. y in [edge-lag, edge).
-    dv = np.subtract(a[lag:], a[:-lag])
+    dv = np.subtract(w[lag:], w[:-lag])
     np.abs(dv, out=dv)
-    for e in re[1:-1]:
-        dv[e - lag : e] = 0
-    return _sum_regions(dh, re[:-1], ce[:-1]) + _sum_regions(dv, re[:-1], ce[:-1])
+    return _box_sums(dh, re[:-1], re[1:], ce[:-1], ce[1:] - 1) + _box_sums(
+        dv, re[:-1], re[1:] - lag, ce[:-1], ce[1:]
+    )
 
 
-def _interior(term: NDArray[np.float64], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
-    """Region sums of a full-size 3x3-neighbourhood term, keeping only the pixels whose
-    whole neighbourhood lies in their region (``term`` is overwritten)."""
-    # Pixels on a region's (or the image's) first or last row/column read a neighbour
-    # outside their region; assignment (not multiplication) also clears nan from there.
-    term[re[:-1]] = 0
-    term[re[1:] - 1] = 0
-    term[:, ce[:-1]] = 0
-    term[:, ce[1:] - 1] = 0
-    return _sum_regions(term, re[:-1], ce[:-1])
+def _interior(term: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
+    """Region sums of a full-size 3x3-neighbourhood term over the pixels whose whole
+    neighbourhood lies in their region (not a region's first or last row or column)."""
+    return _box_sums(term, re[:-1] + 1, re[1:] - 1, ce[:-1] + 1, ce[1:] - 1)
+
+
+def _contiguous(a: NDArray[Any]) -> NDArray[Any]:
+    """``a`` for OpenCV: integer images as they are, floats as float64; C-contiguous."""
+    if a.dtype.kind == "u":
+        return np.ascontiguousarray(a)
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def _tenengrad(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
     import cv2
 
-    f = np.ascontiguousarray(a, dtype=np.float64)
+    src = _contiguous(a)
     # 3x3 Sobel: Gx = [1, 2, 1]^T x [-1, 0, 1], Gy its transpose (the sign is squared away).
-    gx = np.asarray(
-        cv2.Sobel(f, cv2.CV_64F, 1, 0, ksize=3, borderType=cv2.BORDER_REFLECT), dtype=np.float64
-    )
-    gy = np.asarray(
-        cv2.Sobel(f, cv2.CV_64F, 0, 1, ksize=3, borderType=cv2.BORDER_REFLECT), dtype=np.float64
-    )
+    # uint8: |G| <= 1020 is exact in int16 and Gx^2 + Gy^2 <= 2.1e6 in int32; uint16:
+    # integers in float64 are exact (Gx^2 + Gy^2 < 2^38), floats are taken in float64.
+    depth = cv2.CV_16S if src.dtype == np.uint8 else cv2.CV_64F
+    gx: NDArray[Any] = cv2.Sobel(src, depth, 1, 0, ksize=3, borderType=cv2.BORDER_REFLECT)
+    gy: NDArray[Any] = cv2.Sobel(src, depth, 0, 1, ksize=3, borderType=cv2.BORDER_REFLECT)
+    if src.dtype == np.uint8:
+        gx = gx.astype(np.int32)
+        gy = gy.astype(np.int32)
     np.multiply(gx, gx, out=gx)
     np.multiply(gy, gy, out=gy)
-    gx += gy
+    np.add(gx, gy, out=gx)
     return _interior(gx, re, ce)
 
 
@@ -134,16 +187,19 @@ _SECOND_DIFF = np.array([[-1.0, 2.0, -1.0]])
 def _laplacian(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> Array:
     import cv2
 
-    f = np.ascontiguousarray(a, dtype=np.float64)
-    lx = np.asarray(
-        cv2.filter2D(f, cv2.CV_64F, _SECOND_DIFF, borderType=cv2.BORDER_REFLECT), dtype=np.float64
-    )
-    ly = np.asarray(
-        cv2.filter2D(f, cv2.CV_64F, _SECOND_DIFF.T, borderType=cv2.BORDER_REFLECT), dtype=np.float64
-    )
+    src = _contiguous(a)
+    if src.dtype.kind == "u":
+        # Second differences without smoothing (Sobel of order 2, aperture 1: [1, -2, 1]),
+        # exact: in int16 for uint8 (|.| <= 1020 for the sum), in float64 for uint16.
+        depth = cv2.CV_16S if src.dtype == np.uint8 else cv2.CV_64F
+        lx = cv2.Sobel(src, depth, 2, 0, ksize=1, borderType=cv2.BORDER_REFLECT)
+        ly = cv2.Sobel(src, depth, 0, 2, ksize=1, borderType=cv2.BORDER_REFLECT)
+    else:
+        lx = cv2.filter2D(src, cv2.CV_64F, _SECOND_DIFF, borderType=cv2.BORDER_REFLECT)
+        ly = cv2.filter2D(src, cv2.CV_64F, _SECOND_DIFF.T, borderType=cv2.BORDER_REFLECT)
     np.abs(lx, out=lx)
     np.abs(ly, out=ly)
-    lx += ly
+    np.add(lx, ly, out=lx)
     return _interior(lx, re, ce)
 
 
@@ -152,7 +208,7 @@ def _moments(a: NDArray[Any], re: NDArray[np.intp], ce: NDArray[np.intp]) -> tup
     h = np.diff(re).astype(np.float64)
     w = np.diff(ce).astype(np.float64)
     count = h[:, None] * w[None, :]
-    # Centre on the global mean first to keep E[I^2] - E[I]^2 well conditioned.
+    # Centre on the mean of the strip first to keep E[I^2] - E[I]^2 well conditioned.
     shift = float(np.mean(f)) if np.isfinite(f).all() else 0.0
     g = f - shift
     mean_g = _sum_regions(g, re[:-1], ce[:-1]) / count
@@ -206,7 +262,9 @@ def region_sharpness(
         ``tenengrad``, DN for ``glvn``. ``nan`` where the region holds non-finite pixels.
     """
     with np.errstate(invalid="ignore", over="ignore"):
-        return _IMPL[measure](_work(image), row_edges, col_edges)
+        return np.concatenate(
+            [_IMPL[measure](strip, e, col_edges) for strip, e in _strips(image, row_edges)]
+        )
 
 
 def noise_floor(
@@ -274,7 +332,8 @@ def region_moments(
     ``nan`` where the region holds non-finite pixels.
     """
     with np.errstate(invalid="ignore", over="ignore"):
-        return _moments(_work(image), row_edges, col_edges)
+        parts = [_moments(strip, e, col_edges) for strip, e in _strips(image, row_edges)]
+    return np.concatenate([m for m, _ in parts]), np.concatenate([v for _, v in parts])
 
 
 def region_counts(
