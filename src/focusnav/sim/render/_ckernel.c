@@ -1,7 +1,9 @@
 /* Pinhole ray casting of boxes and vertical cylinders, with footprint-filtered texturing.
  *
  * The C twin of _raycast.py (cast_pinhole + radiance_at + TextureAtlas.sample): the same
- * arithmetic in the same order, one pixel at a time, so the two agree to rounding.
+ * arithmetic per pixel, so the two agree to rounding. Speed: primitives are binned into
+ * screen tiles; each image row is intersected first, then its hits' footprints, texture
+ * plans and fetches run as separate loops so neighbouring pixels' latency chains overlap.
  * Plain C99; buffers arrive through the buffer protocol (C-contiguous, checked in Python).
  */
 #define PY_SSIZE_T_CLEAN
@@ -50,18 +52,36 @@ static double bilinear(const Atlas *A, int64_t k, double u, double v, int64_t le
     return top + fy * (bot - top);
 }
 
-/* Footprint-filtered lookup. (ax, ay) is the major axis, needed only for n > 1 probes:
- * cos2 = cos(2 angle), sin2_sign the sign of sin(2 angle) (the angle is in (-pi/2, pi/2]). */
-static double sample(const Atlas *A, int64_t k, double s, double t, double fmaj, double fmin,
-                     double cos2, double sin2) {
+/* A footprint-filtered lookup, planned (probe count, mip levels, major axis) and then
+ * fetched; the two halves run as separate loops over a row so that the latency chains of
+ * neighbouring pixels overlap. */
+typedef struct {
+    double u, v, maj, ns, fl, ax, ay;
+    int64_t l0, l1;
+    int n, two;
+} Probe;
+
+/* (ax, ay) is the major axis, needed only for n > 1 probes: cos2 = cos(2 angle), and sin2
+ * has the sign of sin(2 angle) (the angle is in (-pi/2, pi/2]). n = 0: a constant texture. */
+static inline void plan(const Atlas *A, int64_t k, double s, double t, double fmaj, double fmin,
+                        double cos2, double sin2, Probe *pr) {
     int64_t nl = A->nlev[k];
-    if (nl == 1) return A->data[A->offset[k * A->maxl]];
+    if (nl == 1) {
+        pr->n = 0;
+        return;
+    }
     double tx = A->texel[k];
     double u = s / tx, v = t / tx, maj = fmaj / tx, mnr = fmin / tx;
     if (mnr < 1e-6) mnr = 1e-6;
-    double ns = ceil(maj / mnr);
-    if (ns < 1) ns = 1;
-    if (ns > MAX_ANISO) ns = MAX_ANISO;
+    double q = maj / mnr; /* ns = ceil(q) clamped to [1, MAX_ANISO] */
+    double ns;
+    if (q > MAX_ANISO)
+        ns = MAX_ANISO;
+    else {
+        int c = (int)q;
+        ns = c < q ? c + 1 : c;
+        if (ns < 1) ns = 1;
+    }
     int n = (int)ns;
     double width = maj / ns > mnr ? maj / ns : mnr;
     double lev = width > 1.0 ? log2(width) : 0.0;
@@ -69,21 +89,34 @@ static double sample(const Atlas *A, int64_t k, double s, double t, double fmaj,
     int64_t l0 = ifloor(lev);
     double fl = lev - (double)l0;
     int64_t l1 = l0 + 1 < nl - 1 ? l0 + 1 : nl - 1;
-    int two = fl != 0.0 && l1 != l0; /* else a + fl (b - a) is exactly a */
-    double ax = 1.0, ay = 0.0;
+    pr->two = fl != 0.0 && l1 != l0; /* else a + fl (b - a) is exactly a */
+    pr->ax = 1.0;
+    pr->ay = 0.0;
     if (n > 1) {
         double c2 = cos2 > 1.0 ? 1.0 : (cos2 < -1.0 ? -1.0 : cos2);
-        ax = sqrt(0.5 * (1.0 + c2));
-        ay = copysign(sqrt(0.5 * (1.0 - c2)), sin2);
+        pr->ax = sqrt(0.5 * (1.0 + c2));
+        pr->ay = copysign(sqrt(0.5 * (1.0 - c2)), sin2);
     }
-    double out = 0.0;
-    for (int j = 0; j < n; j++) {
-        double off = ((j + 0.5) / ns - 0.5) * maj;
-        double uu = u + off * ax, vv = v + off * ay;
-        double a = bilinear(A, k, uu, vv, l0);
-        if (two) {
-            double b = bilinear(A, k, uu, vv, l1);
-            a = a + fl * (b - a);
+    pr->u = u;
+    pr->v = v;
+    pr->maj = maj;
+    pr->ns = ns;
+    pr->fl = fl;
+    pr->l0 = l0;
+    pr->l1 = l1;
+    pr->n = n;
+}
+
+static inline double fetch(const Atlas *A, int64_t k, const Probe *pr) {
+    if (pr->n == 0) return A->data[A->offset[k * A->maxl]];
+    double out = 0.0, ns = pr->ns;
+    for (int j = 0; j < pr->n; j++) {
+        double off = ((j + 0.5) / ns - 0.5) * pr->maj;
+        double uu = pr->u + off * pr->ax, vv = pr->v + off * pr->ay;
+        double a = bilinear(A, k, uu, vv, pr->l0);
+        if (pr->two) {
+            double b = bilinear(A, k, uu, vv, pr->l1);
+            a = a + pr->fl * (b - a);
         }
         out += a / ns;
     }
@@ -150,9 +183,16 @@ typedef struct {
     double sky;
 } Prims;
 
-/* Radiance of the hit (same steps as _raycast.radiance_at). */
-static double shade(const Prims *P, const Atlas *A, const double *o, const double *d, double t,
-                    int64_t pi, int face, const double *du, const double *dv) {
+/* Surface coordinates, shading and footprint second moments of a hit (the steps of
+ * _raycast.radiance_at up to the footprint's axes). */
+typedef struct {
+    double aa, bb, cc, su, sv, sh, fmaj, fmin, cos2;
+    int64_t pi;
+    Py_ssize_t idx;
+} Hit;
+
+static inline void geom(const Prims *P, const double *o, const double *d, double t, int64_t pi,
+                        int face, const double *du, const double *dv, Hit *h) {
     double p[3] = {o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
     double n[3] = {0, 0, 0}, tan[3] = {0, 0, 0}, bit[3] = {0, 0, 0};
     double s, v = p[2];
@@ -200,23 +240,32 @@ static double shade(const Prims *P, const Atlas *A, const double *o, const doubl
         jac[q][0] = tan[0] * dp[0] + tan[1] * dp[1] + tan[2] * dp[2];
         jac[q][1] = bit[0] * dp[0] + bit[1] * dp[1] + bit[2] * dp[2];
     }
-    const double *m = P->mat + 4 * pi;
-    double scale = m[2];
+    double scale = P->mat[4 * pi + 2];
     double a0 = jac[0][0], a1 = jac[0][1], b0 = jac[1][0], b1 = jac[1][1];
-    double aa = a0 * a0 + b0 * b0, bb = a0 * a1 + b0 * b1, cc = a1 * a1 + b1 * b1;
-    double half = 0.5 * (aa + cc);
-    double root = sqrt(0.25 * (aa - cc) * (aa - cc) + bb * bb);
-    double fmaj = sqrt(half + root) / scale;
-    double hm = half - root;
-    double fmin = sqrt(hm > 0 ? hm : 0.0) / scale;
-    /* major-axis direction at half the angle of (aa - cc, 2 bb): sample() takes its
-     * double-angle cosine and sign instead of atan2/cos/sin */
-    double cos2 = root > 0 ? (aa - cc) / (2.0 * root) : 1.0;
-    double mod = sample(A, P->tex[pi], s / scale, v / scale, fmaj, fmin, cos2, bb);
-    double sh = 0.8 + 0.2 * n[2] + 0.1 * (0.6 * n[0] + 0.8 * n[1]);
-    double refl = 1.0 + m[1] * mod;
-    refl = m[0] * (refl > 0.02 ? refl : 0.02);
-    return m[3] * sh * refl;
+    h->aa = a0 * a0 + b0 * b0;
+    h->bb = a0 * a1 + b0 * b1;
+    h->cc = a1 * a1 + b1 * b1;
+    h->su = s / scale;
+    h->sv = v / scale;
+    h->sh = 0.8 + 0.2 * n[2] + 0.1 * (0.6 * n[0] + 0.8 * n[1]);
+    h->pi = pi;
+}
+
+/* The footprint's axes from its second moments (branch-free: runs vectorised over a row). */
+static void axes(Hit *hs, int64_t n, const double *mat) {
+    for (int64_t i = 0; i < n; i++) {
+        Hit *h = hs + i;
+        double scale = mat[4 * h->pi + 2];
+        double aa = h->aa, bb = h->bb, cc = h->cc;
+        double half = 0.5 * (aa + cc);
+        double root = sqrt(0.25 * (aa - cc) * (aa - cc) + bb * bb);
+        h->fmaj = sqrt(half + root) / scale;
+        double hm = half - root;
+        h->fmin = sqrt(hm > 0 ? hm : 0.0) / scale;
+        /* major-axis direction at half the angle of (aa - cc, 2 bb): plan() takes its
+         * double-angle cosine and the sign of bb instead of atan2/cos/sin */
+        h->cos2 = root > 0 ? (aa - cc) / (2.0 * root) : 1.0;
+    }
 }
 
 /* cast_shade(cam, W, H, boxes, nb, cyls, nc, bbox, tex, mat, sky,
@@ -268,10 +317,14 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
     if (start) total = start[nt];
     int32_t *list = start ? malloc((size_t)(total > 0 ? total : 1) * sizeof(int32_t)) : NULL;
     int64_t *fillp = start ? malloc((size_t)nt * sizeof(int64_t)) : NULL;
-    if (!start || !list || !fillp) {
+    Hit *hits = malloc((size_t)(W > 0 ? W : 1) * sizeof(Hit));
+    Probe *probes = malloc((size_t)(W > 0 ? W : 1) * sizeof(Probe));
+    if (!start || !list || !fillp || !hits || !probes) {
         free(start);
         free(list);
         free(fillp);
+        free(hits);
+        free(probes);
         if (have_ex) PyBuffer_Release(&excl);
         Py_buffer *all0[] = {&cam, &boxes, &cyls, &bbox, &tex, &mat, &data, &offset,
                              &size, &nlev, &texel, &orad, &odep, &oprim};
@@ -290,6 +343,7 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
     for (Py_ssize_t row = 0; row < H; row++) {
         double b = (row - ppy) / focal;
         const int64_t *trow = start + (row / TILE) * ntx;
+        int64_t nh = 0;
         for (Py_ssize_t col = 0; col < W; col++) {
             Py_ssize_t idx = row * W + col;
             int64_t skip = -1;
@@ -319,13 +373,33 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
             }
             prim[idx] = (int32_t)bp;
             dep[idx] = (float)best;
-            rad[idx] = bp < 0 ? (float)sky : (float)shade(&P, &A, o, d, best, bp, bf, du, dv);
+            if (bp < 0) {
+                rad[idx] = (float)sky;
+                continue;
+            }
+            geom(&P, o, d, best, bp, bf, du, dv, hits + nh);
+            hits[nh++].idx = idx;
+        }
+        axes(hits, nh, P.mat);
+        for (int64_t i = 0; i < nh; i++) {
+            Hit *h = hits + i;
+            plan(&A, P.tex[h->pi], h->su, h->sv, h->fmaj, h->fmin, h->cos2, h->bb, probes + i);
+        }
+        for (int64_t i = 0; i < nh; i++) {
+            const Hit *h = hits + i;
+            const double *m = P.mat + 4 * h->pi;
+            double mod = fetch(&A, P.tex[h->pi], probes + i);
+            double refl = 1.0 + m[1] * mod;
+            refl = m[0] * (refl > 0.02 ? refl : 0.02);
+            rad[h->idx] = (float)(m[3] * h->sh * refl);
         }
     }
     Py_END_ALLOW_THREADS
     free(start);
     free(list);
     free(fillp);
+    free(hits);
+    free(probes);
     if (have_ex) PyBuffer_Release(&excl);
     Py_buffer *all[] = {&cam, &boxes, &cyls, &bbox, &tex, &mat, &data, &offset,
                         &size, &nlev, &texel, &orad, &odep, &oprim};
