@@ -243,8 +243,9 @@ def test_sensitivity_sections(tmp_path: Path) -> None:
     d = {"simulated_time_s": 180.0, "falls": 1, "false_dropoff_stops": 0, "dropoff_approaches": 2,
          "dropoff_detections": 1, "dropoff_approach_angles_deg": [5.0, 20.0],
          "dropoff_approach_detected": [True, False]}  # fmt: skip
-    ep = Episode("outdoor-arcade", 1000, 180.0, (("rig.f_number", 5.6),))
-    store.write(record_for(ep, label=SENSITIVITY_DROPOFF_LABEL, status="ok", metrics=d))
+    for params in ((("rig.f_number", 5.6), ("rig.width_px", 320)), (("rig.width_px", 320),)):
+        ep = Episode("outdoor-arcade", 1000, 180.0, params)
+        store.write(record_for(ep, label=SENSITIVITY_DROPOFF_LABEL, status="ok", metrics=d))
     w = {"simulated_time_s": 30.0, "static_collisions": 0, "min_clearance_m": 0.4,
          "controller_reasons": {"avoid": 3}, "pipeline_states": {"ok": 100}}  # fmt: skip
     ep = Episode("empty-floor", 0, 30.0, (("world.walls[1].material", "paint"),))
@@ -256,8 +257,10 @@ def test_sensitivity_sections(tmp_path: Path) -> None:
     assert "`?????` | `FFFMM` (differs) | blind" in text
     assert "**Blind:** 1 case(s)" in text and "paint floor" in text
     assert "equals the rig calculator's in 2 of 3 cases" in text
+    # the fixed override (width 320) is not taken for the varied parameter
     assert "| rig.f_number | 5.6 | 1 | 0.05 | 1/2 | 50% (1%-99%) | 1 | 0 |" in text
-    assert "| paint (seed 0) | 1 | 0 | 0.40 |" in text
+    assert "| (paper's rig) |  | 1 | 0.05 | 1/2 |" in text
+    assert "| paint | 0 | 0 | 0.00 | avoid 3 | ok 100 |" in text
     assert (tmp_path / "sensitivity_floor.png").stat().st_size > 1000
     # the main table is there and says NO DATA without main episodes
     assert "**NO DATA**" in text

@@ -134,7 +134,7 @@ def replay_strip(
     out_png : str
         Where to write the picture.
     kind : str
-        The event's kind, to check that the replay reproduced it.
+        The event's kind, to check that the replay reproduced it ("" for a typical frame).
     cycles : int
         Control cycles kept before the event.
 
@@ -158,8 +158,8 @@ def replay_strip(
         snapshots=0,
         movie_frames=0,
     )
-    reproduced = any(
-        (not kind or e.kind == kind) and abs(float(e.t) - t_event) < 1e-3 for e in result.events
+    reproduced = bool(kind) and any(
+        e.kind == kind and abs(float(e.t) - t_event) < 1e-3 for e in result.events
     )
     kept = list(tap.log)
     title = f"{scenario} seed {seed}: {kind or 'event'} at t = {t_event:.2f} s" + (

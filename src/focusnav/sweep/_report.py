@@ -93,16 +93,37 @@ def collect_failures(df: pd.DataFrame) -> list[dict[str, Any]]:
 
 
 def picture_requests(
-    verdicts: Sequence[Verdict], failures: Sequence[Mapping[str, Any]], *, max_per_claim: int = 1
+    verdicts: Sequence[Verdict],
+    failures: Sequence[Mapping[str, Any]],
+    df: pd.DataFrame | None = None,
+    *,
+    max_per_claim: int = 1,
+    typical_t_s: float = 30.0,
 ) -> list[dict[str, Any]]:
-    """For each claim NOT REPRODUCED, its earliest failure events (cheapest to replay)."""
+    """What to replay for the claims NOT REPRODUCED.
+
+    A claim with failure events gets its earliest ones (cheapest to replay). A claim
+    without (e.g. too slow, no doorway pass) gets a typical frame instead: its
+    experiment's first episode at ``min(typical_t_s, duration / 2)``, rounded to a control
+    cycle, with ``kind = ""``.
+    """
     reqs: list[dict[str, Any]] = []
     seen = set()
     for v in verdicts:
-        if v.verdict != NOT_REPRODUCED or not v.failures:
+        if v.verdict != NOT_REPRODUCED:
             continue
         cands = [f for f in failures if f["label"] == v.experiment and f["kind"] in v.failures]
         cands.sort(key=lambda f: f["t"])
+        if not cands and df is not None and len(df):
+            ok = df[(df["label"] == v.experiment) & (df["status"] == "ok")]
+            if len(ok):
+                r = ok.iloc[0]
+                t = math.floor(min(typical_t_s, float(r["duration_s"]) / 2) / 0.25) * 0.25
+                cands = [{"label": v.experiment, "scenario": r["scenario"], "seed": int(r["seed"]),
+                          "params": json.loads(r["params_json"]), "t": t, "kind": "",
+                          "detail": "typical frame", "x": math.nan, "y": math.nan,
+                          "command": replay_command(r["scenario"], int(r["seed"]),
+                                                    json.loads(r["params_json"]), t)}]  # fmt: skip
         for f in cands[:max_per_claim]:
             ident = (f["label"], f["seed"], f["t"], f["kind"])
             if ident in seen:
@@ -356,10 +377,13 @@ def _sensitivity_dropoff(df: pd.DataFrame) -> list[str]:
     lines += ["| parameter | value | episodes | hours | detected / approaches | rate (95% CI) "
               "| falls | false stops |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     groups: dict[tuple[str, str], list[Any]] = {}
-    for r in ok.itertuples():
-        params = json.loads(r.params_json)
-        varied = [(k, v) for k, v in params.items() if k != "synthetic.sleep_s"]
-        key = ("(default rig)", "") if not varied else (varied[0][0], _toml_value(varied[0][1]))
+    all_params = [json.loads(p) for p in ok["params_json"]]
+    # keys set to the same value in every episode are fixed overrides, not the variable
+    keys = set().union(*all_params) if all_params else set()
+    common = {k for k in keys if len({json.dumps(p.get(k)) for p in all_params}) == 1}
+    for r, params in zip(ok.itertuples(), all_params, strict=True):
+        varied = [(k, v) for k, v in sorted(params.items()) if k not in common]
+        key = ("(paper's rig)", "") if not varied else (varied[0][0], _toml_value(varied[0][1]))
         groups.setdefault(key, []).append(r.Index)
     for (name, value), idx in sorted(groups.items()):
         g = ok.loc[idx]
@@ -380,20 +404,27 @@ def _sensitivity_wall(df: pd.DataFrame) -> list[str]:
         return []
     ok = sub[sub["status"] == "ok"]
     lines = ["### Plain wall ahead (closed loop)", ""]
-    lines += ["| wall | episodes | static collisions | min clearance (m) | what it saw |",
-              "|---|---|---|---|---|"]  # fmt: skip
+    lines += ["The robot starts 2.5 m from a wall, facing it.", ""]
+    lines += ["| wall | seed | static collisions | distance (m) | controller reasons (cycles) "
+              "| pipeline states (cycles) |", "|---|---|---|---|---|---|"]  # fmt: skip
+    notes = []
     for r in ok.itertuples():
         params = json.loads(r.params_json)
         mat = next((v for k, v in params.items() if k.endswith(".material")), "default")
         m = json.loads(r.metrics_json)
-        reasons = m.get("controller_reasons") or {}
-        states = m.get("pipeline_states") or {}
-        seen = ", ".join(f"{k} x{v}" for k, v in sorted({**reasons, **states}.items()))
-        mc = m.get("min_clearance_m")
+        rs = m.get("controller_reasons") or {}
+        st = m.get("pipeline_states") or {}
+        reasons = ", ".join(f"{k} {v}" for k, v in sorted(rs.items()))
+        states = ", ".join(f"{k} {v}" for k, v in sorted(st.items()))
         lines.append(
-            f"| {mat} (seed {r.seed}) | 1 | {int(m.get('static_collisions', 0))} | "
-            f"{'-' if mc is None else f'{mc:.2f}'} | {seen} |"
+            f"| {mat} | {r.seed} | {int(m.get('static_collisions', 0))} | "
+            f"{float(m.get('distance_m', 0.0)):.2f} | {reasons or '-'} | {states or '-'} |"
         )
+        total = sum(st.values())
+        bad = total - int(st.get("ok", 0))
+        if total and bad > total / 2:
+            notes.append(f"**{mat} wall: the pipeline was not ok in {bad} of {total} cycles.**")
+    lines += ["", *notes]
     return [*lines, ""]
 
 
@@ -519,8 +550,9 @@ def write_report(
             L.append(f"- **{v.experiment} / {v.claim}**: paper {v.paper}; ours {v.ours}.")
         L.append("")
         for pic in pictures:
+            what = pic["kind"] or "a typical frame"
             L += [
-                f"### {pic['claim']}: {pic['kind']} in {pic['scenario']}, seed {pic['seed']}, "
+                f"### {pic['claim']}: {what} in {pic['scenario']}, seed {pic['seed']}, "
                 f"t = {pic['t']:.2f} s",
                 "",
             ]
@@ -536,13 +568,12 @@ def write_report(
             ]
             for c in pic.get("cycles", []):
                 L.append(f"- t = {c['t']:.2f} s, {c['reason'] or c['state']}: `{c['labels']}`")
-            if not pic.get("reproduced", True):
+            if pic["kind"] and not pic.get("reproduced", True):
                 L.append("- the replay did NOT reproduce the event at the same time: "
                          "a determinism bug to report.")  # fmt: skip
             L.append("")
         if not pictures:
-            L += ["(No pictures: these shortfalls have no collision, contact, fall or missed "
-                  "dropoff to replay, or `--pictures 0` was given.)", ""]  # fmt: skip
+            L += ["(No pictures: `--pictures 0` was given, or no episode to replay.)", ""]
     crashed = main[main["status"] != "ok"] if len(main) else main
     if len(crashed):
         L += ["## Episodes that crashed", "", "| experiment | scenario | seed | error |",

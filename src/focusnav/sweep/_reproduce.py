@@ -221,7 +221,7 @@ def _make_pictures(df: Any, out: Path, *, client: Any, per_claim: int) -> list[d
     from focusnav.sweep._replay import replay_strip
 
     main = df[df["label"].isin({ex.key for ex in EXPERIMENTS})]
-    reqs = picture_requests(evaluate(main), collect_failures(main), max_per_claim=per_claim)
+    reqs = picture_requests(evaluate(main), collect_failures(main), main, max_per_claim=per_claim)
     if not reqs:
         return []
     (out / "pictures").mkdir(exist_ok=True)
@@ -230,6 +230,7 @@ def _make_pictures(df: Any, out: Path, *, client: Any, per_claim: int) -> list[d
         rel = f"pictures/{i:02d}-{r['label']}-seed{r['seed']}-{r['kind']}.png"
         # a missed dropoff is replayed to the start of its approach
         kind = "dropoff_approach" if r["kind"] == "missed_dropoff" else r["kind"]
+        rel = rel.replace("-.png", "-typical.png")
         kwargs: dict[str, Any] = {"kind": kind, "cycles": 3}
         jobs.append(
             (r, rel, (r["scenario"], r["seed"], r["params"], r["t"], str(out / rel)), kwargs)
