@@ -175,14 +175,20 @@ def plan_layers(
     # runs of occupied bins; the run's extreme values bound its layers
     edges = np.flatnonzero(np.diff(np.concatenate([[0], occ.astype(np.int8), [0]])))
     starts, ends = edges[0::2], edges[1::2]
-    order = np.argsort(idx, kind="stable")
-    sorted_idx = idx[order]
+    # the bin index grows with the value: a run's extremes lie in its end bins, so only
+    # the values in those bins are looked at
+    edge_bin = np.zeros(nb, dtype=np.bool_)
+    edge_bin[starts] = True
+    edge_bin[ends - 1] = True
+    sel = edge_bin[idx]
+    sel_idx, sel_d = idx[sel], d[sel]
+    bin_min = np.full(nb, np.inf)
+    bin_max = np.full(nb, -np.inf)
+    np.minimum.at(bin_min, sel_idx, sel_d)
+    np.maximum.at(bin_max, sel_idx, sel_d)
     layers: list[float] = []
     for a, b in zip(starts, ends, strict=True):
-        i0 = np.searchsorted(sorted_idx, a, side="left")
-        i1 = np.searchsorted(sorted_idx, b - 1, side="right")
-        vals = d[order[i0:i1]]
-        va, vb = float(vals.min()), float(vals.max())
+        va, vb = float(bin_min[a]), float(bin_max[b - 1])
         n = max(math.ceil((vb - va) / step - 1e-9) + 1, 1 if vb == va else 2)
         run = list(np.linspace(va, vb, n)) if n > 1 else [va]
         fd = optics.focus_dioptre
