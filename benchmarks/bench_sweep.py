@@ -35,7 +35,9 @@ def _spec(args: argparse.Namespace) -> SweepSpec:
             {"synthetic.work_s": [args.work_s]},
             fn="focusnav.sweep.episodes:synthetic_episode",
         )
-    return SweepSpec([args.scenario], range(args.episodes), args.duration)
+    from focusnav.sweep import parse_set
+
+    return SweepSpec([args.scenario], range(args.episodes), args.duration, parse_set(args.set))
 
 
 def _run(spec: SweepSpec, workers: int) -> dict[str, float]:
@@ -68,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2, help="the parallel configuration")
     p.add_argument("--synthetic", action="store_true", help="CPU-bound stand-in episodes")
     p.add_argument("--work-s", type=float, default=2.0, help="CPU seconds per synthetic episode")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="sim override")
     p.add_argument("--json", type=Path, help="also write the result here")
     args = p.parse_args(argv)
     spec = _spec(args)

@@ -560,9 +560,9 @@ def write_report(
                 L += [f"(the replay failed: {pic.get('error', 'unknown error')})", ""]
                 continue
             L += [
-                f"![frames before the event]({pic['png']})",
+                f"![camera frames and depth maps]({pic['png']})",
                 "",
-                "The last control cycles before the event (cameras nearest focus first, and "
+                "The last control cycles up to that moment (cameras nearest focus first, and "
                 "the depth map the controller acted on, rows top first):",
                 "",
             ]
