@@ -37,3 +37,28 @@ def test_c_and_numpy_backends_agree() -> None:
     np.testing.assert_array_equal(a.depth, b.depth)
     np.testing.assert_allclose(a.radiance, b.radiance, atol=1e-5)
     np.testing.assert_allclose(a.blurred, b.blurred, atol=1e-4)
+
+
+@pytest.mark.parametrize("with_hidden", [False, True])
+def test_c_and_numpy_layer_loops_agree(monkeypatch: pytest.MonkeyPatch, with_hidden: bool) -> None:
+    """The banded compositor's per-pixel loops (layer weights, coverage, nearer-layer
+    coverage, "over") give the same image in C and in NumPy."""
+    from focusnav.sim.render import DefocusOptics, _defocus, defocus
+
+    optics = DefocusOptics(slope_px=8.0, focus_dioptre=1.0)
+    rng = np.random.default_rng(5)
+    h, w = 90, 120
+    rad = rng.random((h, w), dtype=np.float32)
+    # a ramp (a floor: every layer a band) with near blocks in front of it
+    dio = np.linspace(0.3, 2.0, h)[:, None] * np.ones((1, w))
+    dio[20:50, 30:60] = 2.6
+    dio[60:80, 80:110] = 0.0
+    hidden = None
+    if with_hidden:
+        dio2 = np.full((h, w), np.nan)
+        dio2[20:50, 30:60] = np.linspace(0.3, 2.0, h)[20:50, None]
+        hidden = (rng.random((h, w), dtype=np.float32), dio2)
+    a = defocus(rad, dio, optics, hidden=hidden)
+    monkeypatch.setattr(_defocus, "_ck", None)
+    b = defocus(rad, dio, optics, hidden=hidden)
+    np.testing.assert_array_equal(a, b)

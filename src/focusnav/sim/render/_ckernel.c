@@ -407,8 +407,175 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* ---------------------------------------------------------------- layered defocus
+ * The per-pixel steps of _defocus's banded compositor, with the same float arithmetic as
+ * its NumPy expressions (so the results are identical). Windows are (r0, r1, c0, c1) of a
+ * frame W pixels wide; window outputs are contiguous. */
+
+#define RELEASE(...)                                                         \
+    do {                                                                     \
+        Py_buffer *all_[] = {__VA_ARGS__};                                   \
+        for (size_t i_ = 0; i_ < sizeof(all_) / sizeof(all_[0]); i_++)       \
+            PyBuffer_Release(all_[i_]);                                      \
+    } while (0)
+
+/* layer_weights(dio f64[H*W], layers f64[n], H, W, j i32[H*W], w f32[H*W],
+ *               rmin, rmax i32[H], cmin, cmax i32[W]):
+ * j = clip(searchsorted(layers, dio, "right") - 1, 0, n - 2), w = clip((dio - layers[j]) /
+ * gap, 0, 1) (0 where gap = 0 or n = 1), and j's min and max per row and per column. */
+static PyObject *layer_weights(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_buffer bd, bl, bj, bw, brn, brx, bcn, bcx;
+    Py_ssize_t H, W;
+    if (!PyArg_ParseTuple(args, "y*y*nnw*w*w*w*w*w*", &bd, &bl, &H, &W, &bj, &bw, &brn, &brx,
+                          &bcn, &bcx))
+        return NULL;
+    const double *d = bd.buf, *L = bl.buf;
+    Py_ssize_t n = bl.len / (Py_ssize_t)sizeof(double);
+    int32_t *J = bj.buf, *rmin = brn.buf, *rmax = brx.buf, *cmin = bcn.buf, *cmax = bcx.buf;
+    float *Wt = bw.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t c = 0; c < W; c++) {
+        cmin[c] = INT32_MAX;
+        cmax[c] = INT32_MIN;
+    }
+    for (Py_ssize_t r = 0; r < H; r++) {
+        int32_t lo_r = INT32_MAX, hi_r = INT32_MIN;
+        for (Py_ssize_t c = 0; c < W; c++) {
+            Py_ssize_t idx = r * W + c;
+            double x = d[idx], w = 0.0;
+            Py_ssize_t j = 0;
+            if (n > 1) {
+                Py_ssize_t lo = 0, hi = n; /* count of layers <= x; NaN sorts last */
+                if (x != x)
+                    lo = n;
+                else
+                    while (lo < hi) {
+                        Py_ssize_t mid = (lo + hi) / 2;
+                        if (L[mid] <= x)
+                            lo = mid + 1;
+                        else
+                            hi = mid;
+                    }
+                j = lo - 1;
+                if (j < 0) j = 0;
+                if (j > n - 2) j = n - 2;
+                double gap = L[j + 1] - L[j];
+                w = gap > 0 ? (x - L[j]) / gap : 0.0;
+                w = w < 0.0 ? 0.0 : (w > 1.0 ? 1.0 : w);
+            }
+            J[idx] = (int32_t)j;
+            Wt[idx] = (float)w;
+            if (j < lo_r) lo_r = (int32_t)j;
+            if (j > hi_r) hi_r = (int32_t)j;
+            if (j < cmin[c]) cmin[c] = (int32_t)j;
+            if (j > cmax[c]) cmax[c] = (int32_t)j;
+        }
+        rmin[r] = lo_r;
+        rmax[r] = hi_r;
+    }
+    Py_END_ALLOW_THREADS
+    RELEASE(&bd, &bl, &bj, &bw, &brn, &brx, &bcn, &bcx);
+    Py_RETURN_NONE;
+}
+
+/* coverage(j, w, rad, W, r0, r1, c0, c1, k, a_out, c_out): layer k's coverage
+ * a = (j == k) (1 - w) + (j == k - 1) w and premultiplied radiance c = a rad on a window. */
+static PyObject *coverage(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_buffer bj, bw, br, ba, bc;
+    Py_ssize_t W, r0, r1, c0, c1, k;
+    if (!PyArg_ParseTuple(args, "y*y*y*nnnnnnw*w*", &bj, &bw, &br, &W, &r0, &r1, &c0, &c1, &k,
+                          &ba, &bc))
+        return NULL;
+    const int32_t *J = bj.buf;
+    const float *Wt = bw.buf, *R = br.buf;
+    float *A = ba.buf, *C = bc.buf;
+    Py_ssize_t ww = c1 - c0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t r = r0; r < r1; r++) {
+        const int32_t *jr = J + r * W;
+        const float *wr = Wt + r * W, *rr = R + r * W;
+        float *ar = A + (r - r0) * ww, *cr = C + (r - r0) * ww;
+        for (Py_ssize_t c = c0; c < c1; c++) {
+            int32_t j = jr[c];
+            float w = wr[c];
+            float a = j == k ? 1.0f - w : (j == k - 1 ? w : 0.0f);
+            ar[c - c0] = a;
+            cr[c - c0] = a * rr[c];
+        }
+    }
+    Py_END_ALLOW_THREADS
+    RELEASE(&bj, &bw, &br, &ba, &bc);
+    Py_RETURN_NONE;
+}
+
+/* behind(j, w, mask, W, r0, r1, c0, c1, m, out): on a window, where mask is set, the
+ * coverage of the layers from m on: w + (1 - w) where j >= m, w where j = m - 1, else 0. */
+static PyObject *behind(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_buffer bj, bw, bm, bo;
+    Py_ssize_t W, r0, r1, c0, c1, m;
+    if (!PyArg_ParseTuple(args, "y*y*y*nnnnnnw*", &bj, &bw, &bm, &W, &r0, &r1, &c0, &c1, &m,
+                          &bo))
+        return NULL;
+    const int32_t *J = bj.buf;
+    const float *Wt = bw.buf;
+    const uint8_t *M = bm.buf;
+    float *O = bo.buf;
+    Py_ssize_t ww = c1 - c0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t r = r0; r < r1; r++) {
+        const int32_t *jr = J + r * W;
+        const float *wr = Wt + r * W;
+        const uint8_t *mr = M + (r - r0) * ww;
+        float *orow = O + (r - r0) * ww;
+        for (Py_ssize_t c = c0; c < c1; c++) {
+            int32_t j = jr[c];
+            float w = wr[c], v = 0.0f;
+            if (mr[c - c0]) v = j >= m ? w + (1.0f - w) : (j == m - 1 ? w : 0.0f);
+            orow[c - c0] = v;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    RELEASE(&bj, &bw, &bm, &bo);
+    Py_RETURN_NONE;
+}
+
+/* over(acc_c, acc_a, W, r0, r1, c0, c1, cb, ab, Wf, fr0, fc0): composite a blurred layer
+ * (cb, ab: Wf wide, the window starting at their (fr0, fc0)) over the accumulators:
+ * acc = layer + (1 - ab) acc. */
+static PyObject *over(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_buffer bc, ba, bcb, bab;
+    Py_ssize_t W, r0, r1, c0, c1, Wf, fr0, fc0;
+    if (!PyArg_ParseTuple(args, "w*w*nnnnny*y*nnn", &bc, &ba, &W, &r0, &r1, &c0, &c1, &bcb, &bab,
+                          &Wf, &fr0, &fc0))
+        return NULL;
+    float *AC = bc.buf, *AA = ba.buf;
+    const float *CB = bcb.buf, *AB = bab.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t r = r0; r < r1; r++) {
+        float *acr = AC + r * W, *aar = AA + r * W;
+        const float *cbr = CB + (r - r0 + fr0) * Wf + fc0 - c0;
+        const float *abr = AB + (r - r0 + fr0) * Wf + fc0 - c0;
+        for (Py_ssize_t c = c0; c < c1; c++) {
+            float t = 1.0f - abr[c];
+            acr[c] = cbr[c] + t * acr[c];
+            aar[c] = abr[c] + t * aar[c];
+        }
+    }
+    Py_END_ALLOW_THREADS
+    RELEASE(&bc, &ba, &bcb, &bab);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"cast_shade", cast_shade, METH_VARARGS, "Ray cast and shade a pinhole camera."},
+    {"layer_weights", layer_weights, METH_VARARGS, "Each pixel's layers and weight."},
+    {"coverage", coverage, METH_VARARGS, "A layer's coverage on a window."},
+    {"behind", behind, METH_VARARGS, "Coverage of the nearer layers on a window."},
+    {"over", over, METH_VARARGS, "Composite a blurred layer over the accumulators."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ckernel",

@@ -21,14 +21,22 @@ Two implementations of the same method:
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from types import ModuleType
 from typing import TypeVar
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+
+_ck: ModuleType | None
+try:  # the per-pixel loops of the banded compositor (same results as the NumPy ones)
+    _ck = importlib.import_module("focusnav.sim.render._ckernel")
+except ImportError:
+    _ck = None
 
 __all__ = [
     "DefocusOptics",
@@ -383,18 +391,39 @@ class _Bands:
     """Each layer's coverage on the window of rows and columns it can occupy.
 
     The same float32 values as :class:`_Alphas`, and the running sums of the coverage of
-    the nearer layers (``suffix``) in closed form: a pixel whose lower layer ``j`` is at
+    the nearer layers (``behind``) in closed form: a pixel whose lower layer ``j`` is at
     least ``m`` is covered ``w + (1 - w)`` by the layers from ``m`` on, one with ``j = m - 1``
-    by ``w``, the others not at all.
+    by ``w``, the others not at all. The per-pixel loops run in the C kernel when it is
+    built (same float arithmetic, same values), else in NumPy.
     """
 
-    def __init__(self, dioptre: F64, layers: F64) -> None:
-        j, w = _weights(dioptre, layers)
-        self.j = j
-        self.w32 = w.astype(np.float32)
-        self.one = self.w32 + (np.float32(1.0) - self.w32)
-        self.rmin, self.rmax = j.min(axis=1), j.max(axis=1)
-        self.cmin, self.cmax = j.min(axis=0), j.max(axis=0)
+    def __init__(self, dioptre: F64, layers: F64, radiance: F32) -> None:
+        self.radiance = np.ascontiguousarray(radiance, dtype=np.float32)
+        h, w = dioptre.shape
+        self.j: NDArray[np.int32]
+        if _ck is not None:
+            self.j = np.empty((h, w), dtype=np.int32)
+            self.w32 = np.empty((h, w), dtype=np.float32)
+            self.rmin, self.rmax = np.empty(h, np.int32), np.empty(h, np.int32)
+            self.cmin, self.cmax = np.empty(w, np.int32), np.empty(w, np.int32)
+            _ck.layer_weights(
+                np.ascontiguousarray(dioptre, dtype=np.float64),
+                np.ascontiguousarray(layers, dtype=np.float64),
+                h,
+                w,
+                self.j,
+                self.w32,
+                self.rmin,
+                self.rmax,
+                self.cmin,
+                self.cmax,
+            )
+        else:
+            j64, wt = _weights(dioptre, layers)
+            j = j64.astype(np.int32)
+            self.j, self.w32 = j, wt.astype(np.float32)
+            self.rmin, self.rmax = j.min(axis=1), j.max(axis=1)
+            self.cmin, self.cmax = j.min(axis=0), j.max(axis=0)
 
     def box(self, k: int) -> Box | None:
         rows = np.flatnonzero((self.rmin <= k) & (self.rmax >= k - 1))
@@ -403,17 +432,45 @@ class _Bands:
             return None
         return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
 
-    def alpha(self, k: int, win: Box) -> F32:
+    def alpha(self, k: int, win: Box) -> tuple[F32, F32]:
+        """Layer ``k``'s coverage and premultiplied radiance on ``win``."""
+        if _ck is not None:
+            shape = (win[1] - win[0], win[3] - win[2])
+            a, c = np.empty(shape, np.float32), np.empty(shape, np.float32)
+            _ck.coverage(self.j, self.w32, self.radiance, self.j.shape[1], *win, k, a, c)
+            return a, c
         j, w = self.j[_sl(win)], self.w32[_sl(win)]
-        return np.asarray(
+        a = np.asarray(
             np.where(j == k, 1.0 - w, 0.0) + np.where(j == k - 1, w, 0.0), dtype=np.float32
         )
+        return a, a * self.radiance[_sl(win)]
 
-    def suffix(self, m: int, win: Box) -> F32:
-        j, w, one = self.j[_sl(win)], self.w32[_sl(win)], self.one[_sl(win)]
-        return np.asarray(
-            np.where(j >= m, one, np.where(j == m - 1, w, np.float32(0.0))), dtype=np.float32
-        )
+    def behind(self, m: int, win: Box, mask: NDArray[np.uint8]) -> F32:
+        """Coverage of the layers from ``m`` on, where ``mask`` (``win``-sized) is set."""
+        if _ck is not None:
+            out = np.empty(mask.shape, np.float32)
+            _ck.behind(self.j, self.w32, np.ascontiguousarray(mask), self.j.shape[1], *win, m, out)
+            return out
+        j, w = self.j[_sl(win)], self.w32[_sl(win)]
+        one = w + (np.float32(1.0) - w)
+        inner = np.where(j >= m, one, np.where(j == m - 1, w, np.float32(0.0)))
+        return np.asarray(np.where(mask > 0, inner, np.float32(0.0)), dtype=np.float32)
+
+
+def _over(acc_c: F32, acc_a: F32, box: Box, cb: F32, ab: F32, at: tuple[int, int]) -> None:
+    """``acc = layer + (1 - ab) acc`` on ``box``; the layer's window starts at ``at`` of
+    ``cb`` and ``ab``."""
+    if _ck is not None:
+        _ck.over(acc_c, acc_a, acc_c.shape[1], *box, cb, ab, cb.shape[1], *at)
+        return
+    inner = (
+        slice(at[0], at[0] + box[1] - box[0]),
+        slice(at[1], at[1] + box[3] - box[2]),
+    )
+    sl = _sl(box)
+    cbi, abi = cb[inner], ab[inner]
+    acc_c[sl] = cbi + (1.0 - abi) * acc_c[sl]
+    acc_a[sl] = abi + (1.0 - abi) * acc_a[sl]
 
 
 def _composite_banded(
@@ -441,15 +498,15 @@ def _composite_banded(
             valid2 = None
     present = dioptre if valid2 is None else np.concatenate([dioptre.ravel(), dio2[valid2]])
     layers = plan_layers(present, optics, step_px=step_px)
-    bands = _Bands(dioptre, layers)
+    bands = _Bands(dioptre, layers, radiance)
     blur = optics.blur_px(layers)
     n = layers.size
     if valid2 is not None:
         # the hidden surface's pixels, their layers, and where it may show (the nearer
         # surface more blurred than the layer: see _composite)
         vr, vc = np.nonzero(valid2)
-        j2, w2 = _weights(dio2[vr, vc], layers)
-        w2 = w2.astype(np.float32)
+        hb = _Bands(dio2[vr, vc][None, :], layers, np.zeros((1, vr.size), np.float32))
+        j2, w2 = hb.j[0], hb.w32[0]
         r2 = np.asarray(rad2_full[vr, vc], dtype=np.float32)
         fb2 = optics.blur_px(dioptre[vr, vc])
     acc_c = np.zeros((h, w), dtype=np.float32)
@@ -458,8 +515,7 @@ def _composite_banded(
         win = bands.box(k)
         a = c = None
         if win is not None:
-            a = bands.alpha(k, win)
-            c = a * radiance[_sl(win)]
+            a, c = bands.alpha(k, win)
         if valid2 is not None:
             f = np.where(j2 == k, 1.0 - w2, 0.0) + np.where(j2 == k - 1, w2, 0.0)
             f[fb2 < blur[k]] = 0.0
@@ -489,8 +545,10 @@ def _composite_banded(
                 reach = math.ceil(float(blur[k:].max()) / 2.0 + float(blur[k]) / 2.0) + 1
                 g = _grow(win, reach, h, w)
                 se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1, 2 * reach + 1))
-                near_mask = cv2.dilate(_embed(pos.astype(np.uint8), win, g), se) > 0
-                hid = np.where(near_mask, bands.suffix(k + 2, g), np.float32(0.0))
+                near_mask = np.asarray(
+                    cv2.dilate(_embed(pos.astype(np.uint8), win, g), se), np.uint8
+                )
+                hid = bands.behind(k + 2, g, near_mask)
                 if hid.any():
                     g2 = _grow(win, 2 * reach, h, w)
                     box = (2 * reach + 1, 2 * reach + 1)
@@ -516,15 +574,9 @@ def _composite_banded(
         # filter a window one kernel radius larger still, so the border rule never
         # reaches the written region
         filt_box = _grow(out_box, pad, h, w)
-        inner = (
-            slice(out_box[0] - filt_box[0], out_box[1] - filt_box[0]),
-            slice(out_box[2] - filt_box[2], out_box[3] - filt_box[2]),
-        )
-        cb = _filter(_embed(c, win, filt_box), kern)[inner]
-        ab = _filter(_embed(a, win, filt_box), kern)[inner]
-        sl = _sl(out_box)
-        acc_c[sl] = cb + (1.0 - ab) * acc_c[sl]
-        acc_a[sl] = ab + (1.0 - ab) * acc_a[sl]
+        cb = np.ascontiguousarray(_filter(_embed(c, win, filt_box), kern))
+        ab = np.ascontiguousarray(_filter(_embed(a, win, filt_box), kern))
+        _over(acc_c, acc_a, out_box, cb, ab, (out_box[0] - filt_box[0], out_box[2] - filt_box[2]))
     out = np.asarray(acc_c / np.maximum(acc_a, np.float32(1e-6)), dtype=np.float32)
     if base_sigma_px > 0:
         out = np.asarray(
