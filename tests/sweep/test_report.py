@@ -255,7 +255,8 @@ def test_sensitivity_sections(tmp_path: Path) -> None:
     assert "| carpet | 0.82 | 35 | 1.4 | `FFFMM` | `FFFMM` | paper |" in text
     assert "| carpet | 0.70 | 35 | 1.4 | `FFMMM` | `FFMMM` | slow |" in text
     assert "`?????` | `FFFMM` (differs) | blind" in text
-    assert "**Blind:** 1 case(s)" in text and "paint floor" in text
+    assert "**Blind on a textureless floor:** 1 case(s)" in text
+    assert "Rows where both give a label: 10; they differ in 0." in text
     assert "equals the rig calculator's in 2 of 3 cases" in text
     # the fixed override (width 320) is not taken for the varied parameter
     assert "| rig.f_number | 5.6 | 1 | 0.05 | 1/2 | 50% (1%-99%) | 1 | 0 |" in text

@@ -324,14 +324,38 @@ def _sensitivity_floor(df: pd.DataFrame, out: Path) -> list[str]:
         "",
         f"Rendered pattern equals the rig calculator's in {n_agree} of {len(rows)} cases.",
     ]
+    both = wrong = 0
+    for *_, m in rows:
+        for a, b in zip(m["row_pattern"], m["predicted_pattern"], strict=False):
+            if a not in "?X" and b not in "?X":
+                both += 1
+                wrong += int(a != b)
+    lines.append(
+        f"Rows where both give a label: {both}; they differ in {wrong}. A rendered row that "
+        "reads `?` is one the calculator labels but `depth_map` finds too close to call."
+    )
     blind = [x for x in rows if x[4]["floor_class"] == "blind"]
     if blind:
-        floors = sorted({x[0] for x in blind})
-        lines.append(
-            f"**Blind:** {len(blind)} case(s) read UNKNOWN rows ({', '.join(floors)} floor): "
-            "with no texture finer than the blur disc, depth from focus cannot see the floor "
-            "(the rig calculator assumes a textured floor and cannot predict this)."
-        )
+        textureless = [x for x in blind if x[0] == "paint"]
+        textured = [x for x in blind if x[0] != "paint"]
+        if textured:
+            by_f: dict[float, int] = {}
+            for x in textured:
+                by_f[x[3]] = by_f.get(x[3], 0) + 1
+            fs = ", ".join(f"f/{f:g}: {n}" for f, n in sorted(by_f.items()))
+            lines.append(
+                f"**Blind rows on a textured floor:** {len(textured)} rig(s) ({fs}) have a row "
+                "whose winner/runner-up margin is under `depth_map`'s threshold (a crossover "
+                "inside the row, or a stopped-down lens shrinking the blur differences): the "
+                "robot cannot judge that row, and UNKNOWN in the corridor stops it."
+            )
+        if textureless:
+            lines.append(
+                f"**Blind on a textureless floor:** {len(textureless)} case(s) on flat paint "
+                "read UNKNOWN: with no texture finer than the blur disc, depth from focus "
+                "cannot see the floor at all (the calculator assumes texture and cannot "
+                "predict this)."
+            )
     env = _plot_envelope(carpet, out / "sensitivity_floor.png")
     if env:
         lines += ["", "![floor pattern envelope](sensitivity_floor.png)"]
