@@ -25,6 +25,17 @@ typedef struct {
     int64_t maxl;
 } Atlas;
 
+/* 2**-l (exact), and the probe offsets ((j + 0.5) / n - 0.5) along the major axis for n
+ * probes: tables filled once at import with the same double arithmetic */
+static double INV_POW2[64];
+static double PROBE_OFF[MAX_ANISO + 1][MAX_ANISO];
+
+static void init_tables(void) {
+    for (int l = 0; l < 64; l++) INV_POW2[l] = 1.0 / (double)((uint64_t)1 << l);
+    for (int n = 1; n <= MAX_ANISO; n++)
+        for (int j = 0; j < n; j++) PROBE_OFF[n][j] = (j + 0.5) / (double)n - 0.5;
+}
+
 /* floor() as an integer, exact for |x| < 2**53 (no libm call without SSE4.1). */
 static inline int64_t ifloor(double x) {
     int64_t i = (int64_t)x;
@@ -40,7 +51,7 @@ static inline int64_t wrap(int64_t i, int64_t n) {
 static double bilinear(const Atlas *A, int64_t k, double u, double v, int64_t lev) {
     int64_t n = A->size[k * A->maxl + lev];
     int64_t base = A->offset[k * A->maxl + lev];
-    double scale = 1.0 / (double)((int64_t)1 << lev); /* = ldexp(1, -lev), exactly */
+    double scale = INV_POW2[lev]; /* = ldexp(1, -lev), exactly */
     double x = u * scale - 0.5, y = v * scale - 0.5;
     int64_t x0 = ifloor(x), y0 = ifloor(y);
     double fx = x - (double)x0, fy = y - (double)y0;
@@ -110,15 +121,18 @@ static inline void plan(const Atlas *A, int64_t k, double s, double t, double fm
 static inline double fetch(const Atlas *A, int64_t k, const Probe *pr) {
     if (pr->n == 0) return A->data[A->offset[k * A->maxl]];
     double out = 0.0, ns = pr->ns;
+    /* a / ns is a * (1 / ns) exactly when ns is a power of two */
+    double inv = pr->n == 3 ? 0.0 : 1.0 / ns;
+    const double *offs = PROBE_OFF[pr->n];
     for (int j = 0; j < pr->n; j++) {
-        double off = ((j + 0.5) / ns - 0.5) * pr->maj;
+        double off = offs[j] * pr->maj;
         double uu = pr->u + off * pr->ax, vv = pr->v + off * pr->ay;
         double a = bilinear(A, k, uu, vv, pr->l0);
         if (pr->two) {
             double b = bilinear(A, k, uu, vv, pr->l1);
             a = a + pr->fl * (b - a);
         }
-        out += a / ns;
+        out += inv != 0.0 ? a * inv : a / ns;
     }
     return out;
 }
@@ -581,4 +595,7 @@ static PyMethodDef methods[] = {
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ckernel",
                                     "Ray casting and texturing kernel.", -1, methods};
 
-PyMODINIT_FUNC PyInit__ckernel(void) { return PyModule_Create(&module); }
+PyMODINIT_FUNC PyInit__ckernel(void) {
+    init_tables();
+    return PyModule_Create(&module);
+}
