@@ -171,7 +171,9 @@ def cluster(workers: int | None = None, scheduler: str | None = None) -> Iterato
             n_workers=n,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            # ":0", not None: with None the scheduler still binds its HTTP routes to 8787
+            # and warns (an error under our warning filters) when another cluster holds it.
+            dashboard_address=":0",
             silence_logs=logging.ERROR,
             memory_limit=0,  # episodes are CPU-bound; no spilling or memory-based pausing
         )
