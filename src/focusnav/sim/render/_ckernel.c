@@ -556,31 +556,31 @@ static PyObject *behind(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
-/* over(acc_c, acc_a, W, r0, r1, c0, c1, cb, ab, Wf, fr0, fc0): composite a blurred layer
- * (cb, ab: Wf wide, the window starting at their (fr0, fc0)) over the accumulators:
- * acc = layer + (1 - ab) acc. */
+/* over(acc_c, acc_a, W, r0, r1, c0, c1, cab, Wf, fr0, fc0): composite a blurred layer
+ * (cab: colour and coverage interleaved, Wf pixels wide, the window starting at its
+ * (fr0, fc0)) over the accumulators: acc = layer + (1 - coverage) acc. */
 static PyObject *over(PyObject *self, PyObject *args) {
     (void)self;
-    Py_buffer bc, ba, bcb, bab;
+    Py_buffer bc, ba, bcab;
     Py_ssize_t W, r0, r1, c0, c1, Wf, fr0, fc0;
-    if (!PyArg_ParseTuple(args, "w*w*nnnnny*y*nnn", &bc, &ba, &W, &r0, &r1, &c0, &c1, &bcb, &bab,
-                          &Wf, &fr0, &fc0))
+    if (!PyArg_ParseTuple(args, "w*w*nnnnny*nnn", &bc, &ba, &W, &r0, &r1, &c0, &c1, &bcab, &Wf,
+                          &fr0, &fc0))
         return NULL;
     float *AC = bc.buf, *AA = ba.buf;
-    const float *CB = bcb.buf, *AB = bab.buf;
+    const float *CAB = bcab.buf;
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t r = r0; r < r1; r++) {
         float *acr = AC + r * W, *aar = AA + r * W;
-        const float *cbr = CB + (r - r0 + fr0) * Wf + fc0 - c0;
-        const float *abr = AB + (r - r0 + fr0) * Wf + fc0 - c0;
+        const float *src = CAB + 2 * ((r - r0 + fr0) * Wf + fc0 - c0);
         for (Py_ssize_t c = c0; c < c1; c++) {
-            float t = 1.0f - abr[c];
-            acr[c] = cbr[c] + t * acr[c];
-            aar[c] = abr[c] + t * aar[c];
+            float cb = src[2 * c], ab = src[2 * c + 1];
+            float t = 1.0f - ab;
+            acr[c] = cb + t * acr[c];
+            aar[c] = ab + t * aar[c];
         }
     }
     Py_END_ALLOW_THREADS
-    RELEASE(&bc, &ba, &bcb, &bab);
+    RELEASE(&bc, &ba, &bcab);
     Py_RETURN_NONE;
 }
 

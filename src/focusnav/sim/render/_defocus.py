@@ -457,18 +457,31 @@ class _Bands:
         return np.asarray(np.where(mask > 0, inner, np.float32(0.0)), dtype=np.float32)
 
 
-def _over(acc_c: F32, acc_a: F32, box: Box, cb: F32, ab: F32, at: tuple[int, int]) -> None:
-    """``acc = layer + (1 - ab) acc`` on ``box``; the layer's window starts at ``at`` of
-    ``cb`` and ``ab``."""
+def _pair(c: F32, a: F32, src: Box, dst: Box) -> F32:
+    """Colour and coverage (covering ``src``) as the two channels of a ``dst`` window."""
+    out = np.zeros((dst[1] - dst[0], dst[3] - dst[2], 2), dtype=np.float32)
+    r0, r1 = max(src[0], dst[0]), min(src[1], dst[1])
+    c0, c1 = max(src[2], dst[2]), min(src[3], dst[3])
+    if r0 < r1 and c0 < c1:
+        o = (slice(r0 - dst[0], r1 - dst[0]), slice(c0 - dst[2], c1 - dst[2]))
+        i = (slice(r0 - src[0], r1 - src[0]), slice(c0 - src[2], c1 - src[2]))
+        out[(*o, 0)] = c[i]
+        out[(*o, 1)] = a[i]
+    return out
+
+
+def _over(acc_c: F32, acc_a: F32, box: Box, cab: F32, at: tuple[int, int]) -> None:
+    """``acc = layer + (1 - ab) acc`` on ``box``; the blurred layer ``cab`` (colour and
+    coverage channels) has the window's first pixel at ``at``."""
     if _ck is not None:
-        _ck.over(acc_c, acc_a, acc_c.shape[1], *box, cb, ab, cb.shape[1], *at)
+        _ck.over(acc_c, acc_a, acc_c.shape[1], *box, cab, cab.shape[1], *at)
         return
     inner = (
         slice(at[0], at[0] + box[1] - box[0]),
         slice(at[1], at[1] + box[3] - box[2]),
     )
     sl = _sl(box)
-    cbi, abi = cb[inner], ab[inner]
+    cbi, abi = cab[inner][..., 0], cab[inner][..., 1]
     acc_c[sl] = cbi + (1.0 - abi) * acc_c[sl]
     acc_a[sl] = abi + (1.0 - abi) * acc_a[sl]
 
@@ -549,17 +562,24 @@ def _composite_banded(
                     cv2.dilate(_embed(pos.astype(np.uint8), win, g), se), np.uint8
                 )
                 hid = bands.behind(k + 2, g, near_mask)
-                if hid.any():
-                    g2 = _grow(win, 2 * reach, h, w)
+                hbox = _bbox(hid > 0)
+                if hbox is not None:
+                    # the extrapolated radiance is needed only where the fill is
+                    fw = (hbox[0] + g[0], hbox[1] + g[0], hbox[2] + g[2], hbox[3] + g[2])
+                    fw2 = _grow(fw, 2 * reach, h, w)
                     box = (2 * reach + 1, 2 * reach + 1)
-                    num = cv2.blur(_embed(c, win, g2), box, borderType=cv2.BORDER_REFLECT_101)
-                    den = cv2.blur(_embed(a, win, g2), box, borderType=cv2.BORDER_REFLECT_101)
-                    inner = (slice(g[0] - g2[0], g[1] - g2[0]), slice(g[2] - g2[2], g[3] - g2[2]))
-                    num, den = num[inner], den[inner]
+                    nd = cv2.blur(_pair(c, a, win, fw2), box, borderType=cv2.BORDER_REFLECT_101)
+                    inner = (
+                        slice(fw[0] - fw2[0], fw[1] - fw2[0]),
+                        slice(fw[2] - fw2[2], fw[3] - fw2[2]),
+                    )
+                    num, den = nd[inner][..., 0], nd[inner][..., 1]
                     mean = float(c.sum() / max(float(a.sum()), 1e-12))
                     fillc = np.where(den > 1e-6, num / np.maximum(den, 1e-6), mean)
                     a = _embed(a, win, g) + hid
-                    c = _embed(c, win, g) + hid * fillc.astype(np.float32)
+                    c = _embed(c, win, g)
+                    hs = (slice(hbox[0], hbox[1]), slice(hbox[2], hbox[3]))
+                    c[hs] = c[hs] + hid[hs] * fillc.astype(np.float32)
                     win = g
         if win is None or a is None or c is None:
             continue
@@ -574,9 +594,9 @@ def _composite_banded(
         # filter a window one kernel radius larger still, so the border rule never
         # reaches the written region
         filt_box = _grow(out_box, pad, h, w)
-        cb = np.ascontiguousarray(_filter(_embed(c, win, filt_box), kern))
-        ab = np.ascontiguousarray(_filter(_embed(a, win, filt_box), kern))
-        _over(acc_c, acc_a, out_box, cb, ab, (out_box[0] - filt_box[0], out_box[2] - filt_box[2]))
+        # colour and coverage in one two-channel filter (the same per-channel result)
+        cab = np.ascontiguousarray(_filter(_pair(c, a, win, filt_box), kern))
+        _over(acc_c, acc_a, out_box, cab, (out_box[0] - filt_box[0], out_box[2] - filt_box[2]))
     out = np.asarray(acc_c / np.maximum(acc_a, np.float32(1e-6)), dtype=np.float32)
     if base_sigma_px > 0:
         out = np.asarray(
