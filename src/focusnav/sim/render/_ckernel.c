@@ -362,7 +362,12 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
             Py_ssize_t idx = row * W + col;
             int64_t skip = -1;
             if (have_ex) {
-                if (ex[idx] < -1) continue;
+                if (ex[idx] < -1) { /* not asked for */
+                    prim[idx] = -1;
+                    dep[idx] = NAN;
+                    rad[idx] = NAN;
+                    continue;
+                }
                 skip = ex[idx];
             }
             double a = (col - ppx) / focal;
