@@ -1,16 +1,19 @@
 """Benchmark: the three-camera 640x480 render (``focusnav.sim.render.Renderer``).
 
-Medians on one core of the fast renderer against the straightforward layered OpenCV version
-(``reference_layered``) timed in the same process, and the fast renderer's error against
-the aperture-sampled reference renderer at occlusion outlines (RMS on [0, 1] radiance and
-relative sharpness).
+Medians of CPU time on one thread of the fast renderer against the straightforward layered
+OpenCV version (``reference_layered``) timed in the same process, the CPU time of one
+closed-loop simulator cycle (``step_ms``: render, pipeline step, physics), and the fast
+renderer's error against the aperture-sampled reference renderer at occlusion outlines
+(RMS on [0, 1] radiance and relative sharpness).
 
 Usage::
 
     python benchmarks/bench_render.py [--quick] [--out FILE.json]
 
-The same numbers come from ``focusnav bench --json``. Goal: ``render_ms <= 40``. Run on an
-otherwise idle machine: the ratio is robust to a slow machine, the absolute times are not.
+The same numbers come from ``focusnav bench --json``. Goals: ``render_ms <= 40``,
+``step_ms <= 60``. CPU time sees through other processes' load better than wall time (both
+are reported, with the load average), but a loaded machine still inflates it (shared
+caches); the ratio is the robust figure.
 """
 
 from __future__ import annotations

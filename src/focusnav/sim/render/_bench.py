@@ -1,14 +1,16 @@
 """The renderer's benchmark (``benchmarks/bench_render.py`` and ``focusnav bench``).
 
-Medians over repeated three-camera 640x480 renders of a typical indoor scene (carpeted
-floor, a box, chair legs, a person) on one core, against the straightforward layered
-OpenCV version (``defocus="reference_layered"``, every layer filtered over the whole frame)
-timed in the same process; and the fast renderer's error against the aperture-sampled
-reference renderer at an occlusion outline in every camera.
+Medians (CPU time, one thread) over repeated three-camera 640x480 renders of a typical
+indoor scene (carpeted floor, a box, chair legs, a person), against the straightforward
+layered OpenCV version (``defocus="reference_layered"``, every layer filtered over the whole
+frame) timed in the same process; the CPU time of one closed-loop cycle of the simulator
+(render, perception, control, physics); and the fast renderer's error against the
+aperture-sampled reference renderer at an occlusion outline in every camera.
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import time
 from typing import Any
@@ -20,6 +22,7 @@ from focusnav.rig import Rig
 from focusnav.sim.primitives import Box, Cylinder, Material, Scene
 from focusnav.sim.render._reference import reference_render
 from focusnav.sim.render._renderer import Renderer
+from focusnav.sim.scenarios import DEFAULT_SCENARIO
 
 __all__ = ["bench_scene", "render_bench"]
 
@@ -47,14 +50,35 @@ def bench_scene() -> Scene:
     return Scene(tuple(prims))
 
 
-def _median_ms(fn: Any, repeats: int) -> float:
+def _median_ms(fn: Any, repeats: int) -> tuple[float, float]:
+    """Median CPU time and median wall time (ms) of ``fn()``."""
     fn()  # warm-up (texture atlas, kernel caches)
-    times = []
+    cpu, wall = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, w0 = time.process_time(), time.perf_counter()
         fn()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return float(statistics.median(times))
+        cpu.append((time.process_time() - t0) * 1e3)
+        wall.append((time.perf_counter() - w0) * 1e3)
+    return float(statistics.median(cpu)), float(statistics.median(wall))
+
+
+def _step_ms(scenario: str, quick: bool) -> tuple[float, int]:
+    """CPU ms per closed-loop cycle of :func:`focusnav.sim.run.simulate`.
+
+    Render, ``Pipeline.step`` (perception, control, safety), people and robot physics and
+    the metrics: the CPU time of a long run minus that of a short one, over the extra
+    cycles (so the fixed set-up cost cancels). Returns ``(ms, cycles)``.
+    """
+    from focusnav.sim.run import simulate
+
+    short_s, long_s = (1.0, 3.0) if quick else (2.0, 8.0)
+    runs = []
+    for dur in (short_s, long_s):
+        t0 = time.process_time()
+        res = simulate(scenario, duration_s=dur, seed=0, snapshots=0, movie_frames=0)
+        runs.append((time.process_time() - t0, int(res.metrics["frames"])))
+    (c0, f0), (c1, f1) = runs
+    return (c1 - c0) / (f1 - f0) * 1e3, f1 - f0
 
 
 def _sad(a: np.ndarray) -> float:
@@ -65,14 +89,21 @@ def _sad(a: np.ndarray) -> float:
 def render_bench(quick: bool = False) -> dict[str, Any]:
     """Timings (ms, medians) and the fast renderer's error against the reference renderer.
 
+    Times are medians of the process's CPU time on one thread (OpenCV set to one
+    thread), which a machine shared with other work inflates less than wall time.
+
     Returns
     -------
     dict
-        ``render_ms`` (fast, three cameras 640x480), ``reference_layered_render_ms`` (the
-        straightforward layered version, same process), ``render_speedup``,
-        ``render_backend``, ``render_error_rms`` (largest over the cameras, on [0, 1]
-        radiance, 32x48 crops across the near box's outline), ``render_error_sharpness``
-        (largest relative SAD difference of those crops), ``render_reference_samples``.
+        ``render_ms`` (fast, three cameras 640x480, CPU ms), ``reference_layered_render_ms``
+        (the straightforward layered version, same process, CPU ms), ``render_speedup``,
+        ``render_wall_ms`` (the fast render's median wall time), ``step_ms`` (CPU ms per
+        closed-loop cycle of ``focusnav sim``: render, pipeline step, physics; see
+        :func:`_step_ms`), ``step_scenario``, ``step_cycles``, ``load_average`` (1-minute,
+        at the end), ``render_backend``, ``render_error_rms`` (largest over the cameras,
+        on [0, 1] radiance, 32x48 crops across the near box's outline),
+        ``render_error_sharpness`` (largest relative SAD difference of those crops),
+        ``render_reference_samples``.
     """
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)  # the goal is for one core
@@ -82,12 +113,13 @@ def render_bench(quick: bool = False) -> dict[str, Any]:
         fast = Renderer(rig)
         slow = Renderer(rig, defocus="reference_layered")
         reps = 3 if quick else 11
-        fast_ms = _median_ms(
+        fast_ms, fast_wall = _median_ms(
             lambda: fast.render(scene, (0, 0, 0), rng=np.random.default_rng(0)), reps
         )
-        slow_ms = _median_ms(
+        slow_ms, _ = _median_ms(
             lambda: slow.render(scene, (0, 0, 0), rng=np.random.default_rng(0)), max(reps // 2, 2)
         )
+        step_ms, step_cycles = _step_ms(DEFAULT_SCENARIO, quick)
         res = fast.render(scene, (0, 0, 0), rng=np.random.default_rng(0))
         samples = 128 if quick else 256
         rms, sharp = [], []
@@ -107,6 +139,11 @@ def render_bench(quick: bool = False) -> dict[str, Any]:
         "render_ms": round(fast_ms, 2),
         "reference_layered_render_ms": round(slow_ms, 2),
         "render_speedup": round(slow_ms / fast_ms, 2),
+        "render_wall_ms": round(fast_wall, 2),
+        "step_ms": round(step_ms, 2),
+        "step_scenario": DEFAULT_SCENARIO,
+        "step_cycles": step_cycles,
+        "load_average": round(os.getloadavg()[0], 2),
         "render_backend": fast.backend,
         "render_error_rms": round(max(rms), 5),
         "render_error_sharpness": round(max(sharp), 4),
