@@ -136,3 +136,37 @@ def test_hidden_surface_fill_changes_only_outlines_of_blurred_foregrounds() -> N
     far_from_outline[30 - 9 : 50 + 9, 30 - 9 : 50 + 9] = False
     far_from_outline[30 + 9 : 50 - 9, 30 + 9 : 50 - 9] = True
     assert not diff[far_from_outline].any()
+
+
+@given(st.integers(min_value=0, max_value=2**32 - 1), st.integers(min_value=0, max_value=12))
+@settings(max_examples=40, deadline=None)
+def test_layer_pieces_partition_the_support(seed: int, pad: int) -> None:
+    """The windows a layer is split into cover each of its pixels exactly once."""
+    from focusnav.sim.render._defocus import _pieces
+
+    rng = np.random.default_rng(seed)
+    support = np.zeros((150, 200), dtype=bool)
+    for _ in range(int(rng.integers(1, 8))):
+        r, c = rng.integers(0, 150), rng.integers(0, 200)
+        support[r : r + int(rng.integers(1, 60)), c : c + int(rng.integers(1, 60))] = True
+    count = np.zeros(support.shape, dtype=np.int64)
+    for r0, r1, c0, c1 in _pieces(support, pad):
+        assert 0 <= r0 < r1 <= 150 and 0 <= c0 < c1 <= 200
+        count[r0:r1, c0:c1] += 1
+    assert np.all(count[support] == 1)
+
+
+def test_fast_matches_straightforward_on_scattered_objects() -> None:
+    """Thin posts and blobs far apart at one depth (a layer split into pieces) in front of
+    a floor-like ramp."""
+    rng = np.random.default_rng(3)
+    h, w = 200, 300
+    rad = rng.random((h, w), dtype=np.float32)
+    dio = np.linspace(0.4, 2.2, h)[:, None] * np.ones((1, w))
+    for c0 in range(10, 290, 37):
+        dio[20:190, c0 : c0 + 3] = 2.5  # posts
+    dio[150:170, 40:90] = 1.4
+    dio[30:45, 200:260] = 1.4
+    a = defocus(rad, dio, OPTICS)
+    b = defocus_reference_layered(rad, dio, OPTICS)
+    np.testing.assert_allclose(a, b, atol=2e-5)

@@ -470,6 +470,76 @@ def _pair(c: F32, a: F32, src: Box, dst: Box) -> F32:
     return out
 
 
+_BLOCK = 16  # px: the grid on which a layer's support is split into pieces
+_PIECE_COST_PX = 4000  # fixed cost of filtering one more window, in pixels of filtering
+
+
+def _pieces(support: NDArray[np.bool_], pad: int) -> list[Box]:
+    """Rectangles (window coordinates) that partition ``support``'s pixels, cheaper to
+    filter one by one (each grown by ``2 pad``) than their common bounding box.
+
+    The support is marked on a grid of ``_BLOCK`` px; each grid row's runs of marked cells
+    are rectangles, merged down the rows while a run keeps its columns; each is shrunk to
+    the support inside it. Returns ``[]`` for an empty support, the bounding box alone when
+    splitting does not pay.
+    """
+    box = _bbox(support)
+    if box is None:
+        return []
+
+    def cost(b: Box) -> int:
+        return (b[1] - b[0] + 4 * pad) * (b[3] - b[2] + 4 * pad) + _PIECE_COST_PX
+
+    sub = support[_sl(box)]
+    hh, ww = sub.shape
+    bs = _BLOCK
+    if hh * ww < 4 * bs * bs:
+        return [box]
+    nby, nbx = -(-hh // bs), -(-ww // bs)
+    grid = np.zeros((nby * bs, nbx * bs), dtype=np.uint8)
+    grid[:hh, :ww] = sub
+    occ = grid.reshape(nby, bs, nbx * bs).max(axis=1).reshape(nby, nbx, bs).max(axis=2) > 0
+    if occ.all():
+        return [box]
+    zero = np.zeros((nby, 1), dtype=np.int8)
+    edges = np.diff(np.concatenate([zero, occ.astype(np.int8), zero], axis=1), axis=1)
+    sr, sc = np.nonzero(edges == 1)
+    _, ec = np.nonzero(edges == -1)
+    rects: list[list[int]] = []
+    open_runs: dict[tuple[int, int], int] = {}
+    row = -1
+    new_runs: dict[tuple[int, int], int] = {}
+    for r, x0, x1 in zip(sr.tolist(), sc.tolist(), ec.tolist(), strict=True):
+        if r != row:
+            open_runs = new_runs if r == row + 1 else {}
+            new_runs = {}
+            row = r
+        key = (x0, x1)
+        i = open_runs.get(key)
+        if i is None:
+            rects.append([r, r + 1, x0, x1])
+            i = len(rects) - 1
+        else:
+            rects[i][1] = r + 1
+        new_runs[key] = i
+    pieces: list[Box] = []
+    for by0, by1, bx0, bx1 in rects:
+        r0, c0 = by0 * bs, bx0 * bs
+        tight = _bbox(sub[r0 : min(by1 * bs, hh), c0 : min(bx1 * bs, ww)])
+        assert tight is not None  # the cells were marked
+        pieces.append(
+            (
+                box[0] + r0 + tight[0],
+                box[0] + r0 + tight[1],
+                box[2] + c0 + tight[2],
+                box[2] + c0 + tight[3],
+            )
+        )
+    if sum(cost(p) for p in pieces) >= cost(box):
+        return [box]
+    return pieces
+
+
 def _over(acc_c: F32, acc_a: F32, box: Box, cab: F32, at: tuple[int, int]) -> None:
     """``acc = layer + (1 - ab) acc`` on ``box``; the blurred layer ``cab`` (colour and
     coverage channels) has the window's first pixel at ``at``."""
@@ -524,6 +594,7 @@ def _composite_banded(
         fb2 = optics.blur_px(dioptre[vr, vc])
     acc_c = np.zeros((h, w), dtype=np.float32)
     acc_a = np.zeros((h, w), dtype=np.float32)
+    scratch: F32 | None = None
     for k in range(n):
         win = bands.box(k)
         a = c = None
@@ -584,19 +655,41 @@ def _composite_banded(
         if win is None or a is None or c is None:
             continue
         support = a > 0
-        sbox = _bbox(support)
-        if sbox is None:
-            continue
-        sbox = (sbox[0] + win[0], sbox[1] + win[0], sbox[2] + win[2], sbox[3] + win[2])
         kern = disc_kernel(float(blur[k]))
         pad = kern.shape[0] // 2
-        out_box = _grow(sbox, pad, h, w)
-        # filter a window one kernel radius larger still, so the border rule never
-        # reaches the written region
-        filt_box = _grow(out_box, pad, h, w)
-        # colour and coverage in one two-channel filter (the same per-channel result)
-        cab = np.ascontiguousarray(_filter(_pair(c, a, win, filt_box), kern))
-        _over(acc_c, acc_a, out_box, cab, (out_box[0] - filt_box[0], out_box[2] - filt_box[2]))
+        pieces = _pieces(support, pad)
+        if not pieces:
+            continue
+        if len(pieces) == 1:
+            pb = pieces[0]
+            sbox = (pb[0] + win[0], pb[1] + win[0], pb[2] + win[2], pb[3] + win[2])
+            out_box = _grow(sbox, pad, h, w)
+            # filter a window one kernel radius larger still, so the border rule never
+            # reaches the written region
+            filt_box = _grow(out_box, pad, h, w)
+            # colour and coverage in one two-channel filter (the same per-channel result)
+            cab = np.ascontiguousarray(_filter(_pair(c, a, win, filt_box), kern))
+            _over(acc_c, acc_a, out_box, cab, (out_box[0] - filt_box[0], out_box[2] - filt_box[2]))
+            continue
+        # apart pieces of the layer (a floor band and a post, scattered legs): the layer's
+        # blur is the sum of its pieces' blurs, each filtered on its own window
+        if scratch is None:
+            scratch = np.zeros((h, w, 2), dtype=np.float32)
+        union: Box | None = None
+        for pb in pieces:
+            sbox = (pb[0] + win[0], pb[1] + win[0], pb[2] + win[2], pb[3] + win[2])
+            out_box = _grow(sbox, pad, h, w)
+            filt_box = _grow(out_box, pad, h, w)
+            psl = _sl(pb)
+            blurred = _filter(_pair(c[psl], a[psl], sbox, filt_box), kern)
+            scratch[_sl(out_box)] += blurred[
+                out_box[0] - filt_box[0] : out_box[1] - filt_box[0],
+                out_box[2] - filt_box[2] : out_box[3] - filt_box[2],
+            ]
+            union = _union(union, out_box)
+        assert union is not None
+        _over(acc_c, acc_a, union, scratch, (union[0], union[2]))
+        scratch[_sl(union)] = 0.0
     out = np.asarray(acc_c / np.maximum(acc_a, np.float32(1e-6)), dtype=np.float32)
     if base_sigma_px > 0:
         out = np.asarray(
