@@ -26,10 +26,10 @@ from focusnav.sim.world import WorldBuilder
 __version__ = "0.1.0"
 
 __all__ = [
-    "Command",
     "INVALID",
     "MEASURES",
     "UNKNOWN",
+    "Command",
     "ConfigError",
     "DepthMap",
     "FocusnavError",

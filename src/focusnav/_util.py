@@ -5,7 +5,7 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 
-__all__ = ["FocusnavError", "InputError", "ConfigError", "did_you_mean"]
+__all__ = ["ConfigError", "FocusnavError", "InputError", "did_you_mean"]
 
 
 class FocusnavError(Exception):
