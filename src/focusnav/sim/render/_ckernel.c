@@ -48,15 +48,27 @@ static inline int64_t wrap(int64_t i, int64_t n) {
     return (i % n + n) % n;
 }
 
-static double bilinear(const Atlas *A, int64_t k, double u, double v, int64_t lev) {
+#if defined(__GNUC__)
+#define HOT_INLINE static inline __attribute__((always_inline))
+#else
+#define HOT_INLINE static inline
+#endif
+
+HOT_INLINE double bilinear(const Atlas *A, int64_t k, double u, double v, int64_t lev) {
     int64_t n = A->size[k * A->maxl + lev];
     int64_t base = A->offset[k * A->maxl + lev];
     double scale = INV_POW2[lev]; /* = ldexp(1, -lev), exactly */
     double x = u * scale - 0.5, y = v * scale - 0.5;
     int64_t x0 = ifloor(x), y0 = ifloor(y);
     double fx = x - (double)x0, fy = y - (double)y0;
-    int64_t xi = wrap(x0, n), yi = wrap(y0, n);
-    int64_t xj = wrap(xi + 1, n), yj = wrap(yi + 1, n);
+    int64_t xi, yi, xj, yj;
+    if ((n & (n - 1)) == 0) {
+        int64_t mk = n - 1;
+        xi = x0 & mk, yi = y0 & mk, xj = (x0 + 1) & mk, yj = (y0 + 1) & mk;
+    } else {
+        xi = wrap(x0, n), yi = wrap(y0, n);
+        xj = wrap(xi + 1, n), yj = wrap(yi + 1, n);
+    }
     const float *d = A->data + base;
     double v00 = d[yi * n + xi], v01 = d[yi * n + xj], v10 = d[yj * n + xi], v11 = d[yj * n + xj];
     double top = v00 + fx * (v01 - v00), bot = v10 + fx * (v11 - v10);
