@@ -197,3 +197,24 @@ def test_real_loop_is_deterministic_in_the_seed() -> None:
     assert a.frames_sha256 != c.frames_sha256
     assert a.metrics["frames"] == 6 and a.metrics["scenario"] == "ring-around-the-roses"
     assert math.isfinite(a.metrics["distance_m"])
+
+
+def test_interrupt_keeps_the_cycles_done() -> None:
+    sc = _scenario(_corridor().build(), duration=10.0)
+
+    def stop(k: int, t: float) -> None:
+        if k == 3:
+            raise KeyboardInterrupt
+
+    kw = dict(seed=0, renderer=FakeRenderer(), movie_frames=0, on_cycle=stop)
+    with pytest.raises(KeyboardInterrupt):
+        simulate(sc, pipeline=ScriptedPipeline(lambda k: Command(0.3, 0.0, "clear")), **kw)
+    r = simulate(
+        sc,
+        pipeline=ScriptedPipeline(lambda k: Command(0.3, 0.0, "clear")),
+        interruptible=True,
+        **kw,
+    )
+    assert r.metrics["end_reason"] == "interrupted"
+    assert r.metrics["frames"] == 4 and len(r.path) == 4
+    assert r.metrics["simulated_time_s"] == pytest.approx(1.0)

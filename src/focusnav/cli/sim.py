@@ -147,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             progress=not args.quiet,
             movie_frames=0 if args.no_movie else 120,
+            interruptible=True,
             sensor=args.sensor,
             **kw,
         )
@@ -171,5 +172,12 @@ def run(args: argparse.Namespace) -> int:
         f"report: {files['metrics'].parent}/ ({', '.join(p.name for p in files.values())})",
         file=sys.stderr,
     )
+    if m.get("end_reason") == "interrupted":
+        print(
+            f"focusnav: interrupted after {m['simulated_time_s']:.0f} s simulated; the report "
+            "covers that part",
+            file=sys.stderr,
+        )
+        return 130
     unsafe = m["static_collisions"] + m["human_contacts"] + m["falls"]
     return 1 if unsafe else 0

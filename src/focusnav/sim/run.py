@@ -180,6 +180,7 @@ def simulate(
     snapshots: int = 4,
     movie_frames: int = 120,
     on_cycle: Callable[[int, float], None] | None = None,
+    interruptible: bool = False,
     recorder: Any = None,
     sensor: str = "dff",
     goal: tuple[float, float] | None = None,
@@ -214,6 +215,9 @@ def simulate(
         At most this many frames are kept for the animation (0: none).
     on_cycle : callable ``(k, t)``, optional
         Called after every cycle.
+    interruptible : bool
+        On ``KeyboardInterrupt`` (Ctrl-C), stop and return the metrics of the cycles done
+        (``end_reason = "interrupted"``) instead of raising.
     recorder : object, optional
         Called every cycle as ``recorder.cycle(t, images=, result=, pose=, v=, omega=)``
         with what the pipeline saw, its StepResult and the robot's pose and speeds
@@ -409,6 +413,11 @@ def simulate(
             if hooks.reached(t + cycle, (state.x, state.y, state.yaw)):
                 end_reason = "goal"
                 break
+    except KeyboardInterrupt:
+        if not interruptible:
+            raise
+        end_reason = "interrupted"  # keep what ran: metrics cover the cycles done
+        path = path[:k_done]
     finally:
         if bar is not None:
             bar.close()
