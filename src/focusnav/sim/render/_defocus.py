@@ -476,7 +476,7 @@ _PIECE_COST_PX = 4000  # fixed cost of filtering one more window, in pixels of f
 
 def _pieces(support: NDArray[np.bool_], pad: int) -> list[Box]:
     """Rectangles (window coordinates) that partition ``support``'s pixels, cheaper to
-    filter one by one (each grown by ``2 pad``) than their common bounding box.
+    filter one by one (each grown by ``pad + 1``) than their common bounding box.
 
     The support is marked on a grid of ``_BLOCK`` px; each grid row's runs of marked cells
     are rectangles, merged down the rows while a run keeps its columns; each is shrunk to
@@ -488,7 +488,7 @@ def _pieces(support: NDArray[np.bool_], pad: int) -> list[Box]:
         return []
 
     def cost(b: Box) -> int:
-        return (b[1] - b[0] + 4 * pad) * (b[3] - b[2] + 4 * pad) + _PIECE_COST_PX
+        return (b[1] - b[0] + 2 * pad + 2) * (b[3] - b[2] + 2 * pad + 2) + _PIECE_COST_PX
 
     sub = support[_sl(box)]
     hh, ww = sub.shape
@@ -664,9 +664,10 @@ def _composite_banded(
             pb = pieces[0]
             sbox = (pb[0] + win[0], pb[1] + win[0], pb[2] + win[2], pb[3] + win[2])
             out_box = _grow(sbox, pad, h, w)
-            # filter a window one kernel radius larger still, so the border rule never
-            # reaches the written region
-            filt_box = _grow(out_box, pad, h, w)
+            # filter a window one pixel larger still: where it ends inside the frame, the
+            # mirror (REFLECT_101) of its edge then only brings in zeros, as the full
+            # frame would; where it ends at the frame's edge it mirrors as the full frame
+            filt_box = _grow(sbox, pad + 1, h, w)
             # colour and coverage in one two-channel filter (the same per-channel result)
             cab = np.ascontiguousarray(_filter(_pair(c, a, win, filt_box), kern))
             _over(acc_c, acc_a, out_box, cab, (out_box[0] - filt_box[0], out_box[2] - filt_box[2]))
@@ -679,7 +680,7 @@ def _composite_banded(
         for pb in pieces:
             sbox = (pb[0] + win[0], pb[1] + win[0], pb[2] + win[2], pb[3] + win[2])
             out_box = _grow(sbox, pad, h, w)
-            filt_box = _grow(out_box, pad, h, w)
+            filt_box = _grow(sbox, pad + 1, h, w)
             psl = _sl(pb)
             blurred = _filter(_pair(c[psl], a[psl], sbox, filt_box), kern)
             scratch[_sl(out_box)] += blurred[
