@@ -601,9 +601,42 @@ static PyObject *over(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* dioptre_bins(d f64[N], lo, bin_w, count u8[nb], bmin f64[nb], bmax f64[nb]): the
+ * histogram of plan_layers (bin min(int((d - lo) / bin_w), nb - 1)): which bins are
+ * occupied and each bin's smallest and largest value. */
+static PyObject *dioptre_bins(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_buffer bd, bo, bn, bx;
+    double lo, bw;
+    if (!PyArg_ParseTuple(args, "y*ddw*w*w*", &bd, &lo, &bw, &bo, &bn, &bx)) return NULL;
+    const double *d = bd.buf;
+    Py_ssize_t n = bd.len / (Py_ssize_t)sizeof(double), nb = bo.len;
+    uint8_t *occ = bo.buf;
+    double *bmin = bn.buf, *bmax = bx.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t b = 0; b < nb; b++) {
+        occ[b] = 0;
+        bmin[b] = INFINITY;
+        bmax[b] = -INFINITY;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double x = d[i];
+        int64_t b = (int64_t)((x - lo) / bw);
+        if (b > nb - 1) b = nb - 1;
+        if (b < 0) b = 0; /* not reached: lo is the minimum */
+        occ[b] = 1;
+        if (x < bmin[b]) bmin[b] = x;
+        if (x > bmax[b]) bmax[b] = x;
+    }
+    Py_END_ALLOW_THREADS
+    RELEASE(&bd, &bo, &bn, &bx);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"cast_shade", cast_shade, METH_VARARGS, "Ray cast and shade a pinhole camera."},
     {"layer_weights", layer_weights, METH_VARARGS, "Each pixel's layers and weight."},
+    {"dioptre_bins", dioptre_bins, METH_VARARGS, "Occupied dioptre bins and their extremes."},
     {"coverage", coverage, METH_VARARGS, "A layer's coverage on a window."},
     {"behind", behind, METH_VARARGS, "Coverage of the nearer layers on a window."},
     {"over", over, METH_VARARGS, "Composite a blurred layer over the accumulators."},

@@ -178,22 +178,29 @@ def plan_layers(
         return np.array([lo])
     bin_w = step / 8.0
     nb = math.ceil((hi - lo) / bin_w) + 1
-    idx = np.minimum(((d - lo) / bin_w).astype(np.int64), nb - 1)
-    occ = np.bincount(idx, minlength=nb) > 0
+    bin_min = np.full(nb, np.inf)
+    bin_max = np.full(nb, -np.inf)
+    if _ck is not None:
+        occ8 = np.empty(nb, dtype=np.uint8)
+        _ck.dioptre_bins(
+            np.ascontiguousarray(d, dtype=np.float64), lo, bin_w, occ8, bin_min, bin_max
+        )
+        occ = occ8 > 0
+    else:
+        idx = np.minimum(((d - lo) / bin_w).astype(np.int64), nb - 1)
+        occ = np.bincount(idx, minlength=nb) > 0
     # runs of occupied bins; the run's extreme values bound its layers
     edges = np.flatnonzero(np.diff(np.concatenate([[0], occ.astype(np.int8), [0]])))
     starts, ends = edges[0::2], edges[1::2]
-    # the bin index grows with the value: a run's extremes lie in its end bins, so only
-    # the values in those bins are looked at
-    edge_bin = np.zeros(nb, dtype=np.bool_)
-    edge_bin[starts] = True
-    edge_bin[ends - 1] = True
-    sel = edge_bin[idx]
-    sel_idx, sel_d = idx[sel], d[sel]
-    bin_min = np.full(nb, np.inf)
-    bin_max = np.full(nb, -np.inf)
-    np.minimum.at(bin_min, sel_idx, sel_d)
-    np.maximum.at(bin_max, sel_idx, sel_d)
+    if _ck is None:
+        # the bin index grows with the value: a run's extremes lie in its end bins, so
+        # only the values in those bins are looked at
+        edge_bin = np.zeros(nb, dtype=np.bool_)
+        edge_bin[starts] = True
+        edge_bin[ends - 1] = True
+        sel = edge_bin[idx]
+        np.minimum.at(bin_min, idx[sel], d[sel])
+        np.maximum.at(bin_max, idx[sel], d[sel])
     layers: list[float] = []
     for a, b in zip(starts, ends, strict=True):
         va, vb = float(bin_min[a]), float(bin_max[b - 1])
