@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -113,6 +114,10 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def _terminate(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
 def run(args: argparse.Namespace) -> int:
     from focusnav.sim.report import write_report
     from focusnav.sim.run import simulate
@@ -140,6 +145,7 @@ def run(args: argparse.Namespace) -> int:
         from focusnav.io.bags import SimBagRecorder
 
         recorder = kw["recorder"] = SimBagRecorder(args.bag).open()  # fails early if OUT exists
+    previous = signal.signal(signal.SIGTERM, _terminate)  # SIGTERM too keeps the run so far
     try:
         result = simulate(
             scenario,
@@ -152,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
             **kw,
         )
     finally:
+        signal.signal(signal.SIGTERM, previous)
         if recorder is not None:
             recorder.close()
             print(f"bag: {args.bag}/ ({recorder.cycles} cycles)", file=sys.stderr)
