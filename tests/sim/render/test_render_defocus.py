@@ -170,3 +170,11 @@ def test_fast_matches_straightforward_on_scattered_objects() -> None:
     a = defocus(rad, dio, OPTICS)
     b = defocus_reference_layered(rad, dio, OPTICS)
     np.testing.assert_allclose(a, b, atol=2e-5)
+
+
+def test_fast_defocus_rejects_mismatched_shapes() -> None:
+    rad = np.zeros((20, 30), np.float32)
+    with pytest.raises(ValueError, match="radiance, dioptre"):
+        defocus(rad, np.zeros((20, 31)), OPTICS)
+    with pytest.raises(ValueError, match="hidden"):
+        defocus(rad, np.zeros((20, 30)), OPTICS, hidden=(rad, np.zeros((2, 3))))

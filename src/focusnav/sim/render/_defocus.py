@@ -577,8 +577,24 @@ def _composite_banded(
 
     Outside a layer's window its coverage is zero, so the window (grown by each filter's
     reach, and again so that the border rule never reaches the written region) gives the
-    full-frame result; only the box filter of the extrapolating fill may round differently.
+    full-frame result; only the box filter of the extrapolating fill, and the sum of the
+    pieces of a layer filtered piece by piece, may round differently.
     """
+    # the C loops index every array by the frame's shape: check it once, here
+    if radiance.ndim != 2 or np.shape(dioptre) != radiance.shape:
+        raise ValueError(
+            f"radiance, dioptre: expected two (H, W) arrays of one shape, got "
+            f"{radiance.shape} and {np.shape(dioptre)}"
+        )
+    if hidden is not None and not (
+        np.shape(hidden[0]) == radiance.shape and np.shape(hidden[1]) == radiance.shape
+    ):
+        raise ValueError(
+            f"hidden: expected (radiance2, dioptre2) of shape {radiance.shape}, got "
+            f"{np.shape(hidden[0])} and {np.shape(hidden[1])}"
+        )
+    radiance = np.ascontiguousarray(radiance, dtype=np.float32)
+    dioptre = np.ascontiguousarray(dioptre, dtype=np.float64)
     h, w = radiance.shape
     valid2 = None
     if fill and hidden is not None:
