@@ -166,7 +166,14 @@ def cluster(workers: int | None = None, scheduler: str | None = None) -> Iterato
     # Saturation 1.0: a worker holds exactly the task it runs, none queued behind it, so
     # a worker that dies takes only its own episode down (and an interrupted sweep has
     # no half-assigned backlog).
-    with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+    # allowed-failures 1: an episode that kills its worker (a segfault in a kernel) is
+    # retried once, then recorded as failed, instead of taking down three more workers.
+    with dask.config.set(
+        {
+            "distributed.scheduler.worker-saturation": 1.0,
+            "distributed.scheduler.allowed-failures": 1,
+        }
+    ):
         cluster = distributed.LocalCluster(
             n_workers=n,
             threads_per_worker=1,
@@ -179,6 +186,26 @@ def cluster(workers: int | None = None, scheduler: str | None = None) -> Iterato
         )
     with cluster, distributed.Client(cluster) as client:
         yield client
+
+
+def _result(client: Any, fut: Any, *, poll_s: float = 5.0, grace_s: float = 120.0) -> Any:
+    """``fut.result()``, but raise instead of waiting forever once the cluster has had no
+    worker for ``grace_s`` seconds (every nanny gave up restarting its worker)."""
+    lost_since: float | None = None
+    while True:
+        try:
+            return fut.result(timeout=poll_s)
+        except TimeoutError:
+            if client.scheduler_info(n_workers=-1).get("workers"):
+                lost_since = None
+                continue
+            now = time.monotonic()
+            lost_since = now if lost_since is None else lost_since
+            if now - lost_since > grace_s:
+                raise FocusnavError(
+                    "sweep: the Dask cluster has no workers left; finished episodes are "
+                    "saved, run the same sweep again to resume"
+                ) from None
 
 
 def _check_workers(workers: int | None) -> None:
@@ -306,8 +333,9 @@ def run_sweep(
                     ep, label = by_key[fut.key]
                     try:
                         # Blocks if the result was lost with a dead worker after the
-                        # task finished: the scheduler recomputes it.
-                        record = fut.result()
+                        # task finished: the scheduler recomputes it (if any worker is
+                        # left: _result gives up when the cluster has none).
+                        record = _result(client, fut)
                     except CancelledError:
                         raise FocusnavError(
                             "sweep: lost the Dask cluster; finished episodes are saved, "
