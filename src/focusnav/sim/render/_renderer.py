@@ -22,6 +22,14 @@ __all__ = ["RenderResult", "Renderer"]
 _DEFOCUS = {"fast": _defocus.defocus, "reference_layered": _defocus.defocus_reference_layered}
 _BACKENDS = ("auto", "c", "numpy")
 
+#: Largest blur-circle diameter (px) the defocus renders. A surface nearer than the
+#: distance where the blur reaches this is blurred as if at that distance (its depth
+#: output stays true). The cost of the layered defocus grows with the square of the blur
+#: (one layer per ``step_px`` of blur, each filtered with a kernel that wide), so a person
+#: a few cm in front of a lens (blur of hundreds of px) took minutes per frame; a blur this
+#: wide already spreads a surface's texture to its mean across a third of the image.
+MAX_BLUR_PX = 48.0
+
 
 @dataclass(frozen=True)
 class RenderResult:
@@ -244,11 +252,15 @@ class Renderer:
             with np.errstate(divide="ignore"):
                 dio = np.where(np.isinf(d_i), 0.0, 1.0 / d_i.astype(np.float64))
             optics = self.optics(i, focus[i])
+            # nearer than the MAX_BLUR_PX distance: blurred as at that distance
+            dio_cap = optics.focus_dioptre + MAX_BLUR_PX / optics.slope_px
+            dio = np.minimum(dio, dio_cap)
             hidden = None
             if self.fill:
                 mask = _defocus.hidden_candidates(dio, optics, step_px=self.step_px)
                 if mask.any():
-                    hidden = self.cast_hidden(cam_m, packed, p_i, mask)
+                    rad2, dio2 = self.cast_hidden(cam_m, packed, p_i, mask)
+                    hidden = (rad2, np.minimum(dio2, dio_cap))
             b_i = fn(
                 r_i,
                 dio,
