@@ -224,8 +224,9 @@ class SonarSensor:
     def __init__(self, *, rig: Rig | None = None, ring: SonarRing | None = None) -> None:
         self.rig = rig if rig is not None else Rig()
         self.ring = ring if ring is not None else SonarRing()
-        # The translation only; the controller that consumes the grid is the caller's.
-        self._to_grid = SonarController(controller=_Unused(), rig=self.rig, ring=self.ring)
+        # Only its readings-to-grid translation (labels) is used here; the controller that
+        # consumes the grid is the caller's.
+        self._to_grid = SonarController(rig=self.rig, ring=self.ring)
 
     def observe(
         self,
@@ -237,11 +238,6 @@ class SonarSensor:
     ) -> Observation:
         reading = self.ring.read(scene, pose, rng=rng, base_z=base_z)
         return Observation(labels=self._to_grid.labels(reading), sonar=reading)
-
-
-class _Unused:
-    def step(self, labels: NDArray[np.int8]) -> Any:  # pragma: no cover - never called
-        raise RuntimeError("SonarSensor only translates readings; it does not control")
 
 
 class DffSensor:
