@@ -615,19 +615,44 @@ class WorldBuilder:
             light=light,
             name=f"{name} top",
         )
+        self._legs(
+            x,
+            y,
+            yaw,
+            (lx / 2 - 0.05, ly / 2 - 0.05),
+            leg_radius,
+            height - 0.04,
+            material,
+            light,
+            name,
+        )
+        return self
+
+    def _legs(
+        self,
+        x: float,
+        y: float,
+        yaw: float,
+        offset: tuple[float, float],
+        radius: float,
+        height: float,
+        material: Material | str | None,
+        light: float,
+        name: str,
+    ) -> None:
+        """Four legs at ``(+-offset[0], +-offset[1])`` in the frame of a piece at ``yaw``."""
         c, s = math.cos(yaw), math.sin(yaw)
         for i, (u, v) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
-            du, dv = u * (lx / 2 - 0.05), v * (ly / 2 - 0.05)
+            du, dv = u * offset[0], v * offset[1]
             self.cylinder(
                 x + c * du - s * dv,
                 y + s * du + c * dv,
-                radius=leg_radius,
-                height=height - 0.04,
+                radius=radius,
+                height=height,
                 material=material or "wall_rich",
                 light=light,
                 name=f"{name} leg{i}",
             )
-        return self
 
     def chair(
         self,
@@ -653,18 +678,18 @@ class WorldBuilder:
             light=light,
             name=f"{name} seat",
         )
+        self._legs(
+            x,
+            y,
+            yaw,
+            (size / 2 - 0.03, size / 2 - 0.03),
+            0.015,
+            seat_height - 0.04,
+            material,
+            light,
+            name,
+        )
         c, s = math.cos(yaw), math.sin(yaw)
-        for i, (u, v) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
-            du, dv = u * (size / 2 - 0.03), v * (size / 2 - 0.03)
-            self.cylinder(
-                x + c * du - s * dv,
-                y + s * du + c * dv,
-                radius=0.015,
-                height=seat_height - 0.04,
-                material=material or "wall_rich",
-                light=light,
-                name=f"{name} leg{i}",
-            )
         bu = -size / 2 + 0.02
         self.box(
             x + c * bu,
