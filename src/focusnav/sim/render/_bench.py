@@ -97,7 +97,9 @@ def render_bench(quick: bool = False) -> dict[str, Any]:
     dict
         ``render_ms`` (fast, three cameras 640x480, CPU ms), ``reference_layered_render_ms``
         (the straightforward layered version, same process, CPU ms), ``render_speedup``,
-        ``render_wall_ms`` (the fast render's median wall time), ``step_ms`` (CPU ms per
+        ``render_wall_ms`` (the fast render's median wall time), ``render_threads`` and
+        ``render_threaded_wall_ms`` (wall time with one thread per camera, up to the
+        cores: what ``focusnav sim`` uses), ``step_ms`` (CPU ms per
         closed-loop cycle of ``focusnav sim``: render, pipeline step, physics; see
         :func:`_step_ms`), ``step_scenario``, ``step_cycles``, ``load_average`` (1-minute,
         at the end), ``render_backend``, ``render_error_rms`` (largest over the cameras,
@@ -110,11 +112,15 @@ def render_bench(quick: bool = False) -> dict[str, Any]:
     try:
         rig = Rig()
         scene = bench_scene()
-        fast = Renderer(rig)
-        slow = Renderer(rig, defocus="reference_layered")
+        fast = Renderer(rig, threads=1)
+        slow = Renderer(rig, defocus="reference_layered", threads=1)
+        threaded = Renderer(rig)  # one thread per camera, up to the cores
         reps = 3 if quick else 11
         fast_ms, fast_wall = _median_ms(
             lambda: fast.render(scene, (0, 0, 0), rng=np.random.default_rng(0)), reps
+        )
+        _, threaded_wall = _median_ms(
+            lambda: threaded.render(scene, (0, 0, 0), rng=np.random.default_rng(0)), reps
         )
         slow_ms, _ = _median_ms(
             lambda: slow.render(scene, (0, 0, 0), rng=np.random.default_rng(0)), max(reps // 2, 2)
@@ -140,6 +146,8 @@ def render_bench(quick: bool = False) -> dict[str, Any]:
         "reference_layered_render_ms": round(slow_ms, 2),
         "render_speedup": round(slow_ms / fast_ms, 2),
         "render_wall_ms": round(fast_wall, 2),
+        "render_threads": threaded.threads,
+        "render_threaded_wall_ms": round(threaded_wall, 2),
         "step_ms": round(step_ms, 2),
         "step_scenario": DEFAULT_SCENARIO,
         "step_cycles": step_cycles,

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import math
+import os
+import threading
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,8 +19,9 @@ from focusnav.sim.primitives import Scene
 from focusnav.sim.render import _defocus, _raycast
 from focusnav.sim.render._camera import Camera, PackedScene, cameras, pack_scene
 from focusnav.sim.sensor import SensorModel
+from focusnav.sim.textures import atlas
 
-__all__ = ["RenderResult", "Renderer"]
+__all__ = ["RenderResult", "Renderer", "default_threads"]
 
 _DEFOCUS = {"fast": _defocus.defocus, "reference_layered": _defocus.defocus_reference_layered}
 _BACKENDS = ("auto", "c", "numpy")
@@ -29,6 +33,41 @@ _BACKENDS = ("auto", "c", "numpy")
 #: a few cm in front of a lens (blur of hundreds of px) took minutes per frame; a blur this
 #: wide already spreads a surface's texture to its mean across a third of the image.
 MAX_BLUR_PX = 48.0
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _pool(n: int) -> ThreadPoolExecutor:
+    """A process-wide pool of ``n`` threads (created once, reused by every renderer)."""
+    with _POOLS_LOCK:
+        pool = _POOLS.get(n)
+        if pool is None:
+            pool = _POOLS[n] = ThreadPoolExecutor(n, thread_name_prefix="focusnav-render")
+        return pool
+
+
+def default_threads(n_cameras: int) -> int:
+    """Threads a renderer uses by default: one per camera, at most one per usable core.
+
+    ``FOCUSNAV_RENDER_THREADS`` sets it; else ``OMP_NUM_THREADS`` (Dask sets it to 1 in
+    each worker process, so a sweep's workers do not oversubscribe the cores) caps it.
+    """
+    for var in ("FOCUSNAV_RENDER_THREADS", "OMP_NUM_THREADS"):
+        raw = os.environ.get(var, "").strip()
+        if raw:
+            try:
+                v = int(raw)
+            except ValueError:
+                raise ConfigError(f"{var}: expected a positive integer, got {raw!r}") from None
+            if v < 1:
+                raise ConfigError(f"{var}: expected a positive integer, got {raw!r}")
+            return max(1, min(v, n_cameras))
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, n_cameras))
 
 
 @dataclass(frozen=True)
@@ -91,6 +130,10 @@ class Renderer:
         straightforward version, the benchmark's reference); same result, slower.
     backend : {"auto", "c", "numpy"}
         Ray casting and texturing in the C kernel (``"auto"`` uses it when built) or NumPy.
+    threads : int, optional
+        Cameras rendered at once, each on its own thread (the C kernels and OpenCV release
+        the GIL). Default :func:`default_threads`: one per camera up to the usable cores.
+        The images do not depend on it.
     """
 
     def __init__(
@@ -104,6 +147,7 @@ class Renderer:
         margin_px: int = 12,
         defocus: str = "fast",
         backend: str = "auto",
+        threads: int | None = None,
     ) -> None:
         if not isinstance(rig, Rig):
             raise ConfigError(f"rig: expected a focusnav.Rig, got {type(rig).__name__}")
@@ -126,6 +170,10 @@ class Renderer:
                 f"backend: expected one of {list(_BACKENDS)}, got {backend!r}"
                 f"{did_you_mean(str(backend), _BACKENDS)}"
             )
+        if threads is None:
+            threads = default_threads(rig.n_cameras)
+        elif isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ConfigError(f"threads: expected a positive integer, got {threads!r}")
         from focusnav.sim.render import _fast
 
         if backend == "c" and not _fast.available():
@@ -140,6 +188,7 @@ class Renderer:
         self.fill = bool(fill)
         self.margin_px = margin_px
         self.defocus = defocus
+        self.threads = min(threads, rig.n_cameras)
         self.backend = "c" if backend == "auto" and _fast.available() else backend
         if self.backend == "auto":
             self.backend = "numpy"
@@ -246,8 +295,11 @@ class Renderer:
         dep = np.empty((n, h, w), dtype=np.float32)
         blur = np.empty((n, h, w), dtype=np.float32)
         fn = _DEFOCUS[self.defocus]
-        for i, cam in enumerate(self._cameras(pose, base_z, focus)):
-            cam_m = cam.with_margin(m)
+        cams = self._cameras(pose, base_z, focus)
+
+        def one(i: int) -> None:
+            # every camera's arrays are its own: the threads share only read-only inputs
+            cam_m = cams[i].with_margin(m)
             r_i, d_i, p_i = self.cast(cam_m, packed)
             with np.errstate(divide="ignore"):
                 dio = np.where(np.isinf(d_i), 0.0, 1.0 / d_i.astype(np.float64))
@@ -272,6 +324,14 @@ class Renderer:
             )
             sl = (slice(m, m + h), slice(m, m + w))
             rad[i], dep[i], blur[i] = r_i[sl], d_i[sl], b_i[sl]
+
+        if self.threads > 1 and n > 1:
+            atlas()  # built once, before the threads (else each would build its own)
+            for fut in [_pool(self.threads).submit(one, i) for i in range(n)]:
+                fut.result()
+        else:
+            for i in range(n):
+                one(i)
         return rad, dep, blur
 
     # ------------------------------------------------------------------- public

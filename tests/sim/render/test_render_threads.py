@@ -1,0 +1,61 @@
+"""Rendering the cameras on threads gives the same frames as one after the other."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from focusnav import Rig
+from focusnav._util import ConfigError
+from focusnav.sim.primitives import Box, Cylinder, Material, Scene
+from focusnav.sim.render import Renderer
+from focusnav.sim.render._renderer import default_threads
+
+SCENE = Scene(
+    (
+        Box(x=0, y=0, lx=20, ly=20, z0=-0.1, z1=0.0, kind="floor", material=Material("carpet")),
+        Box(x=1.0, y=0.2, lx=0.3, ly=0.3, z0=0.0, z1=0.5, material=Material("wall_rich")),
+        Cylinder(x=0.7, y=-0.25, radius=0.15, z0=0.0, z1=1.7, kind="person"),
+    )
+)
+
+
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+def test_threads_do_not_change_the_frames(backend: str) -> None:
+    rig = Rig(width_px=160, height_px=120)
+    pose = (0.05, 0.02, 0.1)
+    one = Renderer(rig, threads=1, backend=backend)
+    many = Renderer(rig, threads=3, backend=backend)
+    assert (one.threads, many.threads) == (1, 3)
+    a = one.render(SCENE, pose, rng=np.random.default_rng(4), velocity=(0.2, 0.1))
+    b = many.render(SCENE, pose, rng=np.random.default_rng(4), velocity=(0.2, 0.1))
+    for field in ("images", "depth", "radiance", "blurred"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+    # the cameras differ (focus), so a mix-up between threads would show
+    assert not np.array_equal(a.blurred[0], a.blurred[2])
+
+
+def test_threads_are_capped_by_the_cameras() -> None:
+    assert Renderer(Rig(width_px=160, height_px=120), threads=8).threads == 3
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, "2", True])
+def test_bad_thread_count_is_a_config_error(bad: object) -> None:
+    with pytest.raises(ConfigError, match="threads"):
+        Renderer(Rig(width_px=160, height_px=120), threads=bad)  # type: ignore[arg-type]
+
+
+def test_default_threads_follow_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("FOCUSNAV_RENDER_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")  # as in a Dask worker
+    assert default_threads(3) == 1
+    monkeypatch.setenv("FOCUSNAV_RENDER_THREADS", "2")
+    assert default_threads(3) == 2
+    monkeypatch.setenv("FOCUSNAV_RENDER_THREADS", "16")
+    assert default_threads(3) == 3
+    monkeypatch.setenv("FOCUSNAV_RENDER_THREADS", "many")
+    with pytest.raises(ConfigError, match="FOCUSNAV_RENDER_THREADS"):
+        default_threads(3)
+    monkeypatch.delenv("FOCUSNAV_RENDER_THREADS")
+    monkeypatch.delenv("OMP_NUM_THREADS")
+    assert 1 <= default_threads(3) <= 3
