@@ -8,16 +8,73 @@ collisions, falls, human contacts per hour and mean speed, plus the full JSON.
     python benchmarks/baselines_table.py --duration 30 --sensors dff --set rig.width_px=320 \\
         --set rig.height_px=240 --json out.json
 
-``dff`` renders three defocused cameras per cycle and is by far the slowest.
+``dff`` renders three defocused cameras per cycle and is by far the slowest. ``--reuse``
+takes cells from runs already made instead of running them again (the simulator is
+deterministic: the same scenario, seed, sensor and duration give the same metrics):
+
+    python benchmarks/baselines_table.py --duration 600 --sensors dff \
+        --reuse repro --reuse runs/empty-floor.json --json baselines-dff.json
+
+A reused source is a sweep or ``focusnav reproduce`` directory (its episodes with no swept
+or overridden parameter and the default episode function) or the output of
+``focusnav sim --json`` / a ``metrics.json`` (which does not record ``--set``: pass only runs
+made without it). A cell is taken when the scenario, seed, sensor, simulated time and
+camera resolution match; the rest are run.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
+from pathlib import Path
 from typing import Any
+
+#: scenario, seed, sensor, simulated seconds, camera (width, height) px
+Cell = tuple[str, int, str, float, tuple[int, int]]
+
+
+def _reused(paths: list[str]) -> dict[Cell, tuple[dict[str, Any], str]]:
+    """Metrics of finished runs, and where each came from."""
+    from focusnav._util import InputError
+
+    found: dict[Cell, tuple[dict[str, Any], str]] = {}
+
+    def add(m: dict[str, Any], origin: str) -> None:
+        w, h = (int(v) for v in m.get("render_size_px") or (640, 480))
+        key = (str(m["scenario"]), int(m["seed"]), str(m.get("sensor", "dff")),
+               float(m["simulated_time_s"]), (w, h))  # fmt: skip
+        found.setdefault(key, (m, origin))
+
+    for raw in paths:
+        path = Path(raw)
+        if path.is_dir():
+            from focusnav.sweep import load_results
+            from focusnav.sweep._spec import DEFAULT_EPISODE_FN
+
+            df = load_results(path)
+            plain = df[
+                (df["status"] == "ok")
+                & (df["fn"] == DEFAULT_EPISODE_FN)
+                & (df["params_json"].isin(["{}", ""]))
+            ]
+            for row in plain.itertuples():
+                m = json.loads(str(row.metrics_json))
+                if math.isclose(float(m["simulated_time_s"]), float(str(row.duration_s))):
+                    add(m, f"{path} (episode {row.key})")
+        elif path.is_file():
+            try:
+                m = json.loads(path.read_text())
+            except (OSError, ValueError) as exc:
+                raise InputError(f"--reuse {raw}: not a readable metrics JSON ({exc})") from None
+            if not isinstance(m, dict) or not {"scenario", "seed", "simulated_time_s"} <= set(m):
+                raise InputError(f"--reuse {raw}: expected the metrics of a focusnav sim run")
+            add(m, str(path))
+        else:
+            raise InputError(f"--reuse {raw}: no such file or directory")
+    return found
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,15 +89,39 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenarios", default=None, help="comma-separated (default: all shipped)")
     p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the metrics here")
+    p.add_argument(
+        "--reuse",
+        action="append",
+        default=[],
+        metavar="PATH",
+        help="a sweep directory or a focusnav sim metrics JSON to take cells from (repeatable)",
+    )
     args = p.parse_args(argv)
     names = args.scenarios.split(",") if args.scenarios else [s["name"] for s in list_scenarios()]
     sensors = args.sensors.split(",")
     overrides = parse_overrides(args.overrides)
+    if args.reuse and overrides:
+        p.error("--reuse takes runs made without --set; give one or the other")
+    from focusnav._util import FocusnavError
+
     results: dict[str, dict[str, Any]] = {}
+    try:
+        reused = _reused(args.reuse)
+    except FocusnavError as exc:
+        print(f"baselines_table: error: {exc}", file=sys.stderr)
+        return 2
+    origins: dict[str, dict[str, str]] = {}
     for name in names:
         results[name] = {}
         for sensor in sensors:
             sc = load_scenario(name, overrides=overrides)
+            size = (sc.rig.width_px, sc.rig.height_px)
+            cell = (name, args.seed, sensor, float(args.duration), size)
+            if cell in reused:
+                results[name][sensor], origin = reused[cell]
+                origins.setdefault(name, {})[sensor] = origin
+                print(f"{name} {sensor}: reused from {origin}", file=sys.stderr)
+                continue
             t0 = time.perf_counter()
             m = simulate(
                 sc,
@@ -75,6 +156,7 @@ def main(argv: list[str] | None = None) -> int:
                     "duration_s": args.duration,
                     "seed": args.seed,
                     "overrides": overrides,
+                    "reused_from": origins,
                     "results": results,
                 },
                 fh,
