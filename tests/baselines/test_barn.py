@@ -210,3 +210,34 @@ def test_cli_barn_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) 
         assert main(["barn", "--dataset", str(DATA), "--worlds", "400"]) == 2
         assert "grid_400" in capsys.readouterr().err
         assert main(["barn", "--dataset", str(DATA), "--sensor", "lidar"]) == 2
+
+
+def test_cli_barn_out_saves_each_world_and_resumes(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, worlds: list[barn.BarnWorld]
+) -> None:
+    out = tmp_path / "barn"
+    argv = ["barn", "--dataset", str(DATA), "--worlds", "0,1", "--sensor", "ideal"]
+    argv += ["--time-limit", "4", "--json", "--out", str(out)]
+    assert main(argv) == 0
+    first = json.loads(capsys.readouterr().out)
+    saved = sorted(p.name for p in (out / "worlds").iterdir())
+    assert saved == ["world_0.json", "world_1.json"]
+    assert json.loads((out / "results.json").read_text()) == first
+
+    # a run cut short after world 0: world 1 is run again, world 0 is taken as it was
+    (out / "worlds" / "world_1.json").unlink()
+    stored0 = json.loads((out / "worlds" / "world_0.json").read_text())
+    stored0["result"]["distance_m"] = -1.0  # a marker: proves world 0 was not rerun
+    (out / "worlds" / "world_0.json").write_text(json.dumps(stored0))
+    assert main(argv) == 0
+    cap = capsys.readouterr()
+    assert "1 of 2 worlds already finished" in cap.err
+    again = json.loads(cap.out)
+    assert again["worlds"][0]["distance_m"] == -1.0
+    assert again["worlds"][1] == first["worlds"][1]  # deterministic
+
+    # other settings: nothing is reused
+    assert main([*argv[:-2], "--seed", "5", "--out", str(out)]) == 0
+    cap = capsys.readouterr()
+    assert "already finished" not in cap.err
+    assert json.loads(cap.out)["worlds"][0]["distance_m"] > 0

@@ -4,6 +4,12 @@ Examples::
 
     focusnav barn --dataset ../shared/data/barn --worlds 0-9 --sensor ideal --json
     focusnav barn --dataset DIR --sensor dff --resolution 320x240 --out barn-report
+
+With ``--out``, each world's result is saved the moment it finishes
+(``DIR/worlds/world_<i>.json``, written atomically) and ``results.json`` is rewritten
+with the summary so far; a rerun with the same sensor, seed, time limit and resolution
+takes the finished worlds from there and runs only the rest, so an interrupted run
+loses at most the world it was in.
 """
 
 from __future__ import annotations
@@ -11,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
 import sys
 from pathlib import Path
@@ -68,7 +75,10 @@ def register(sub: Any) -> None:
         "--out",
         default=None,
         metavar="DIR",
-        help="write results.json and a top-down plot of every run here",
+        help=(
+            "write results.json, each world's result as it finishes and a top-down plot "
+            "of every run here; a rerun resumes"
+        ),
     )
     p.set_defaults(func=run)
 
@@ -120,6 +130,27 @@ def _plot(result: dict[str, Any], world: Any, path: Path) -> None:
     plt.close(fig)
 
 
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".tmp-{path.name}")
+    with open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _finished(path: Path, settings: dict[str, Any]) -> dict[str, Any] | None:
+    """A world's stored result, if it was run with the same settings (else ``None``)."""
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None  # missing or unreadable: run the world again
+    if not isinstance(stored, dict) or stored.get("settings") != settings:
+        return None
+    row = stored.get("result")
+    return row if isinstance(row, dict) else None
+
+
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -142,8 +173,34 @@ def run(args: argparse.Namespace) -> int:
     robot = Nomad150()
     limit = barn.time_limit_s(robot.max_speed_m_s) if args.time_limit is None else args.time_limit
     out_dir = Path(args.out) if args.out else None
+    settings = {
+        "sensor": args.sensor,
+        "seed": args.seed,
+        "time_limit_s": limit,
+        "resolution": [rig.width_px, rig.height_px],
+    }
+    done_rows: dict[int, dict[str, Any]] = {}
     if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            (out_dir / "worlds").mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"--out {args.out}: cannot create the directory ({exc})") from None
+        for w in worlds:
+            row = _finished(out_dir / "worlds" / f"world_{w.index}.json", settings)
+            if row is not None:
+                done_rows[w.index] = row
+        if done_rows:
+            print(
+                f"barn: {len(done_rows)} of {len(worlds)} worlds already finished in "
+                f"{out_dir} (same settings): not run again",
+                file=sys.stderr,
+            )
+
+    def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
+        result = barn.summary(rows)
+        result.update({**settings, "worlds": rows})
+        return result
+
     rows = []
     cycles = math.ceil(limit / robot.cycle_s - 1e-9)
     with tqdm(
@@ -156,6 +213,10 @@ def run(args: argparse.Namespace) -> int:
     ) as bar:
         for w in worlds:
             done = bar.n
+            if w.index in done_rows:
+                rows.append(done_rows[w.index])
+                bar.update(cycles)
+                continue
             r = barn.run_world(
                 w,
                 sensor=args.sensor,
@@ -171,19 +232,16 @@ def run(args: argparse.Namespace) -> int:
             if out_dir is not None:
                 _plot(r, w, out_dir / f"world_{w.index}.png")
                 r.pop("trajectory", None)
+                _write_atomic(
+                    out_dir / "worlds" / f"world_{w.index}.json",
+                    json.dumps({"settings": settings, "result": r}, indent=2) + "\n",
+                )
             rows.append(r)
-    result = barn.summary(rows)
-    result.update(
-        {
-            "sensor": args.sensor,
-            "seed": args.seed,
-            "time_limit_s": limit,
-            "resolution": [rig.width_px, rig.height_px],
-            "worlds": rows,
-        }
-    )
+            if out_dir is not None:  # the summary so far, in case the run is cut short
+                _write_atomic(out_dir / "results.json", json.dumps(summarise(rows), indent=2))
+    result = summarise(rows)
     if out_dir is not None:
-        (out_dir / "results.json").write_text(json.dumps(result, indent=2) + "\n")
+        _write_atomic(out_dir / "results.json", json.dumps(result, indent=2) + "\n")
     if args.json:
         print(json.dumps(result))
         return 0
