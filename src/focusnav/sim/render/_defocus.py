@@ -615,6 +615,12 @@ def _composite_banded(
         j2, w2 = hb.j[0], hb.w32[0]
         r2 = np.asarray(rad2_full[vr, vc], dtype=np.float32)
         fb2 = optics.blur_px(dioptre[vr, vc])
+        # the hidden pixels grouped by lower layer: layer k takes those with j2 == k
+        # (weight 1 - w2) and j2 == k - 1 (weight w2), two runs of this order, instead of
+        # a pass over every hidden pixel per layer (a person near a lens hides much of
+        # the frame, and has ~90 layers)
+        by_layer = np.argsort(j2, kind="stable")
+        first = np.searchsorted(j2[by_layer], np.arange(n + 1))
     acc_c = np.zeros((h, w), dtype=np.float32)
     acc_a = np.zeros((h, w), dtype=np.float32)
     scratch: F32 | None = None
@@ -624,11 +630,14 @@ def _composite_banded(
         if win is not None:
             a, c = bands.alpha(k, win)
         if valid2 is not None:
-            f = np.where(j2 == k, 1.0 - w2, 0.0) + np.where(j2 == k - 1, w2, 0.0)
-            f[fb2 < blur[k]] = 0.0
-            nz = np.flatnonzero(f)
-            if nz.size:
-                fr, fc = vr[nz], vc[nz]
+            own = by_layer[first[k] : first[k + 1]]
+            below = by_layer[first[k - 1] : first[k]] if k > 0 else by_layer[:0]
+            idx = np.concatenate([own, below])
+            f = np.concatenate([1.0 - w2[own], w2[below]])
+            keep = (f != 0.0) & ~(fb2[idx] < blur[k])
+            idx, f = idx[keep], f[keep]
+            if idx.size:
+                fr, fc = vr[idx], vc[idx]
                 fbox: Box = (int(fr.min()), int(fr.max()) + 1, int(fc.min()), int(fc.max()) + 1)
                 big = _union(win, fbox)
                 assert big is not None
@@ -640,9 +649,9 @@ def _composite_banded(
                     a, c = _embed(a, win, big), _embed(c, win, big)
                 win = big
                 fk = np.zeros_like(a)
-                fk[fr - big[0], fc - big[2]] = f[nz]
+                fk[fr - big[0], fc - big[2]] = f
                 rk = np.zeros_like(a)
-                rk[fr - big[0], fc - big[2]] = r2[nz]
+                rk[fr - big[0], fc - big[2]] = r2[idx]
                 a = a + fk
                 c = c + fk * rk
         elif fill and k + 2 < n and win is not None:
