@@ -178,3 +178,30 @@ def test_fast_defocus_rejects_mismatched_shapes() -> None:
         defocus(rad, np.zeros((20, 31)), OPTICS)
     with pytest.raises(ValueError, match="hidden"):
         defocus(rad, np.zeros((20, 30)), OPTICS, hidden=(rad, np.zeros((2, 3))))
+
+
+def test_wide_blurs_filtered_at_reduced_resolution_match_the_full_disc() -> None:
+    """Layers blurred >= PYRAMID_MIN_BLUR_PX (a surface a few tenths of a metre from a
+    lens) are filtered at 1/k resolution in the fast path: close to the straightforward
+    full-resolution result, also over a sharp background (occlusion outline, fill)."""
+    from focusnav.sim.render._defocus import PYRAMID_MIN_BLUR_PX
+
+    rng = np.random.default_rng(7)
+    h, w = 160, 200
+    rad = cv2.GaussianBlur(rng.random((h, w), dtype=np.float32), (0, 0), 1.0)
+    dio = np.full((h, w), OPTICS.focus_dioptre + 0.2)  # a sharp background
+    yy, xx = np.mgrid[0:h, 0:w]
+    near = (yy - 80) ** 2 + (xx - 100) ** 2 < 50**2
+    # a rounded near surface: blur from 22 to 40 px across it
+    dio[near] = _dioptre_for_blur(22.0) + (18.0 / OPTICS.slope_px) * (
+        1.0 - ((yy[near] - 80) ** 2 + (xx[near] - 100) ** 2) / 50.0**2
+    )
+    assert OPTICS.blur_px(dio).max() > 2 * PYRAMID_MIN_BLUR_PX * 0.9
+    a = defocus(rad, dio, OPTICS)
+    b = defocus_reference_layered(rad, dio, OPTICS)
+    assert not np.array_equal(a, b)  # the reduced path ran
+    assert float(np.abs(a - b).max()) < 0.004  # 0.0016 measured
+    assert float(np.sqrt(np.mean((a - b) ** 2))) < 0.0006  # 0.0002 measured
+    # a flat field stays flat through it
+    flat = defocus(np.full((h, w), 0.37, np.float32), dio, OPTICS)
+    np.testing.assert_allclose(flat, 0.37, atol=1e-5)

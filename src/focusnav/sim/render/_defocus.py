@@ -16,7 +16,9 @@ Two implementations of the same method:
   the whole frame with ``cv2.filter2D``. The benchmark's reference.
 * :func:`defocus` -- the fast one: the same arithmetic on each layer's window only (the
   rows and columns its coverage can reach, grown by each filter's reach), so a floor's
-  layers, each a band of rows, cost their band and not the frame.
+  layers, each a band of rows, cost their band and not the frame; and a layer blurred
+  by :data:`PYRAMID_MIN_BLUR_PX` or more (a surface a few tenths of a metre from a lens)
+  filtered at a reduced resolution (:func:`_filter_reduced`).
 """
 
 from __future__ import annotations
@@ -267,6 +269,37 @@ def _bbox(mask: NDArray[np.bool_]) -> tuple[int, int, int, int] | None:
         return None
     cols = np.flatnonzero(mask.any(axis=0))
     return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+
+
+#: Layers blurred at least this much (px) are filtered at a reduced resolution (in the
+#: fast path): above the floor's largest blur at the paper's rig (~19 px in the 0.4 m
+#: camera), so only surfaces within ~0.2-0.3 m of a lens are affected.
+PYRAMID_MIN_BLUR_PX = 20.0
+_PYRAMID_LOW_BLUR_PX = 10.0  # a reduced layer keeps at least this blur (px) at its scale
+
+
+def _filter_reduced(img: F32, diameter: float) -> F32:
+    """``img`` blurred by the disc ``diameter`` px across, computed at 1/k resolution.
+
+    k = ``diameter // 10``: the window is averaged in k x k blocks (padded by mirroring to
+    a multiple of k), blurred by the disc ``diameter / k`` px across, and enlarged back
+    by bicubic interpolation. A disc this wide passes little above the reduced grid's
+    Nyquist frequency, and the filter costs ~k**4 less. Against the full-resolution disc
+    (tests): the step edge's 10-90 % width within ~1 % of 0.687 c, and the sinusoid gain
+    ``2 J1(pi c rho) / (pi c rho)`` within 0.002, contrast reversal included, for c = 20-48.
+    """
+    k = int(diameter // _PYRAMID_LOW_BLUR_PX)
+    if k < 2:
+        return _filter(img, disc_kernel(diameter))
+    h, w = img.shape[:2]
+    ph, pw = -h % k, -w % k
+    if ph or pw:
+        img = np.asarray(cv2.copyMakeBorder(img, 0, ph, 0, pw, cv2.BORDER_REFLECT_101))
+    hh, ww = h + ph, w + pw
+    small = np.asarray(cv2.resize(img, (ww // k, hh // k), interpolation=cv2.INTER_AREA))
+    blurred = _filter(small.astype(np.float32, copy=False), disc_kernel(diameter / k))
+    up = np.asarray(cv2.resize(blurred, (ww, hh), interpolation=cv2.INTER_CUBIC))
+    return np.ascontiguousarray(up[:h, :w], dtype=np.float32)
 
 
 def _filter(img: F32, kernel: F32) -> F32:
@@ -689,7 +722,12 @@ def _composite_banded(
         support = a > 0
         kern = disc_kernel(float(blur[k]))
         pad = kern.shape[0] // 2
-        pieces = _pieces(support, pad)
+        reduced = bool(blur[k] >= PYRAMID_MIN_BLUR_PX)
+        if reduced:  # filtered whole at the reduced scale (pieces would not pay)
+            sb = _bbox(support)
+            pieces = [] if sb is None else [sb]
+        else:
+            pieces = _pieces(support, pad)
         if not pieces:
             continue
         if len(pieces) == 1:
@@ -701,7 +739,10 @@ def _composite_banded(
             # frame would; where it ends at the frame's edge it mirrors as the full frame
             filt_box = _grow(sbox, pad + 1, h, w)
             # colour and coverage in one two-channel filter (the same per-channel result)
-            cab = np.ascontiguousarray(_filter(_pair(c, a, win, filt_box), kern))
+            pair = _pair(c, a, win, filt_box)
+            cab = np.ascontiguousarray(
+                _filter_reduced(pair, float(blur[k])) if reduced else _filter(pair, kern)
+            )
             _over(acc_c, acc_a, out_box, cab, (out_box[0] - filt_box[0], out_box[2] - filt_box[2]))
             continue
         # apart pieces of the layer (a floor band and a post, scattered legs): the layer's
