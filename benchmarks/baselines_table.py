@@ -15,11 +15,15 @@ deterministic: the same scenario, seed, sensor and duration give the same metric
     python benchmarks/baselines_table.py --duration 600 --sensors dff \
         --reuse repro --reuse runs/empty-floor.json --json baselines-dff.json
 
-A reused source is a sweep or ``focusnav reproduce`` directory (its episodes with no swept
-or overridden parameter and the default episode function) or the output of
-``focusnav sim --json`` / a ``metrics.json`` (which does not record ``--set``: pass only runs
-made without it). A cell is taken when the scenario, seed, sensor, simulated time and
-camera resolution match; the rest are run.
+A reused source is a sweep or ``focusnav reproduce`` directory (its episodes of the
+default episode function whose parameters are exactly the ``--set`` overrides, none
+without ``--set``) or the output of ``focusnav sim --json`` / a ``metrics.json`` (which does
+not record ``--set``: used only without it). A cell is taken when the scenario, seed,
+sensor, simulated time and camera resolution match; the rest are run. For example, the
+Memorial Court episode of a reproduction with a crowd of 20::
+
+    python benchmarks/baselines_table.py --duration 600 --sensors dff \
+        --scenarios memorial-court --set 'world.crowds[0].count=20' --reuse repro
 """
 
 from __future__ import annotations
@@ -36,8 +40,8 @@ from typing import Any
 Cell = tuple[str, int, str, float, tuple[int, int]]
 
 
-def _reused(paths: list[str]) -> dict[Cell, tuple[dict[str, Any], str]]:
-    """Metrics of finished runs, and where each came from."""
+def _reused(paths: list[str], overrides: dict[str, Any]) -> dict[Cell, tuple[dict[str, Any], str]]:
+    """Metrics of finished runs made with exactly ``overrides``, and where each came from."""
     from focusnav._util import InputError
 
     found: dict[Cell, tuple[dict[str, Any], str]] = {}
@@ -55,16 +59,18 @@ def _reused(paths: list[str]) -> dict[Cell, tuple[dict[str, Any], str]]:
             from focusnav.sweep._spec import DEFAULT_EPISODE_FN
 
             df = load_results(path)
-            plain = df[
-                (df["status"] == "ok")
-                & (df["fn"] == DEFAULT_EPISODE_FN)
-                & (df["params_json"].isin(["{}", ""]))
-            ]
+            same = df["params_json"].map(lambda t: (json.loads(t) if t else {}) == overrides)
+            plain = df[(df["status"] == "ok") & (df["fn"] == DEFAULT_EPISODE_FN) & same]
             for row in plain.itertuples():
                 m = json.loads(str(row.metrics_json))
                 if math.isclose(float(m["simulated_time_s"]), float(str(row.duration_s))):
                     add(m, f"{path} (episode {row.key})")
         elif path.is_file():
+            if overrides:
+                raise InputError(
+                    f"--reuse {raw}: a metrics JSON does not record --set; with --set, reuse "
+                    "only sweep directories"
+                )
             try:
                 m = json.loads(path.read_text())
             except (OSError, ValueError) as exc:
@@ -100,13 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     names = args.scenarios.split(",") if args.scenarios else [s["name"] for s in list_scenarios()]
     sensors = args.sensors.split(",")
     overrides = parse_overrides(args.overrides)
-    if args.reuse and overrides:
-        p.error("--reuse takes runs made without --set; give one or the other")
     from focusnav._util import FocusnavError
 
     results: dict[str, dict[str, Any]] = {}
     try:
-        reused = _reused(args.reuse)
+        reused = _reused(args.reuse, overrides)
     except FocusnavError as exc:
         print(f"baselines_table: error: {exc}", file=sys.stderr)
         return 2

@@ -51,11 +51,15 @@ def test_cells_come_from_a_sweep_and_the_rest_are_run(
     assert data["results"]["empty-floor"]["ideal"]["sensor"] == "ideal"
     assert "| empty-floor |" in capsys.readouterr().out
 
-    # seed 1 exists only with an override: it is run, not reused
+    # seed 1 exists only with an override: without it, it is run, not reused ...
     out1 = tmp_path / "t1.json"
-    argv1 = ["--duration", "0.5", "--sensors", "ideal", "--scenarios", "empty-floor"]
-    assert mod.main([*argv1, "--seed", "1", "--reuse", str(sweep_dir), "--json", str(out1)]) == 0
+    argv1 = ["--duration", "0.5", "--sensors", "dff", "--scenarios", "empty-floor", "--seed", "1"]
+    argv1 += ["--reuse", str(sweep_dir), "--json", str(out1)]
+    assert mod.main(argv1) == 0
     assert json.loads(out1.read_text())["reused_from"] == {}
+    # ... and with the same --set it is taken from the sweep
+    assert mod.main([*argv1, "--set", "rig.f_number=2.8"]) == 0
+    assert str(sweep_dir) in json.loads(out1.read_text())["reused_from"]["empty-floor"]["dff"]
 
 
 def test_a_metrics_json_is_reused_and_bad_paths_are_named(
@@ -80,6 +84,8 @@ def test_a_metrics_json_is_reused_and_bad_paths_are_named(
     assert "| empty-floor | 3 / 1 / 0 / 0.123 |" in capsys.readouterr().out
     assert mod.main([*argv, "--reuse", str(tmp_path / "missing")]) == 2
     assert "missing: no such file or directory" in capsys.readouterr().err
+    assert mod.main([*argv, "--reuse", str(src), "--set", "rig.f_number=2.8"]) == 2
+    assert "does not record --set" in capsys.readouterr().err
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
     assert mod.main([*argv, "--reuse", str(bad)]) == 2
