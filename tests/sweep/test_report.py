@@ -139,6 +139,22 @@ def test_verdict_rules() -> None:
     assert all(c.rule for c in CLAIMS)
 
 
+def test_none_happened_while_stuck_is_inconclusive() -> None:
+    """A robot stuck most of the time avoids everything: "no collision" proves nothing."""
+    claim = ("lecture-room", "all obstacles detected")
+    stuck = [_row("lecture-room", seed=i, time_stuck_s=582.0) for i in range(2)]
+    assert _verdicts(stuck)[claim] == INCONCLUSIVE
+    ours = {(v.experiment, v.claim): v.ours for v in evaluate(pd.DataFrame(stuck))}
+    assert "stuck 97% of the time" in ours[claim]
+    # ... a collision while stuck still counts against it, and a robot that moved passes
+    hit = [*stuck, _row("lecture-room", seed=5, static_collisions=1, time_stuck_s=582.0)]
+    assert _verdicts(hit)[claim] == NOT_REPRODUCED
+    assert _verdicts([_row("lecture-room", time_stuck_s=120.0)])[claim] == REPRODUCED
+    # in the ring the robot is meant to stay in place: no contact there still reproduces
+    ring = [_row("ring-around-the-roses", time_stuck_s=590.0)]
+    assert _verdicts(ring)[("ring-around-the-roses", "no contact with the ring")] == REPRODUCED
+
+
 def test_approach_matching_and_helpers() -> None:
     ev = [
         {"t": 1.0, "kind": "dropoff_approach"},
@@ -216,6 +232,16 @@ def test_reproduce_report_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert "focusnav sim lecture-room --seed 99 --duration 44" in text
     assert "| lecture-room | all obstacles detected |" in text
     assert "NOT REPRODUCED" in text and "Where we fall short" in text
+    # --report-only keeps the pictures a run made (their manifest)
+    pic = {"claim": "all obstacles detected", "label": "lecture-room", "scenario":
+           "lecture-room", "seed": 99, "params": {}, "t": 42.0, "kind": "static_collision",
+           "png": "pictures/00-lecture-room-seed99-static_collision.png", "reproduced": True,
+           "cycles": [{"t": 41.75, "reason": "clear", "state": "ok", "labels": [[0]]}]}  # fmt: skip
+    (out / "pictures").mkdir(exist_ok=True)
+    (out / "pictures" / "pictures.json").write_text(json.dumps([pic]))
+    main(["reproduce", "--hours", "0.5", "--episode", "60", "--out", str(out), "--report-only",
+          "--no-sensitivity"])  # fmt: skip
+    assert "00-lecture-room-seed99-static_collision.png" in (out / "REPRODUCTION.md").read_text()
 
 
 def test_sensitivity_sections(tmp_path: Path) -> None:

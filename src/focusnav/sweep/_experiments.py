@@ -170,8 +170,20 @@ def _total(df: pd.DataFrame, col: str) -> int:
     return int(df[col].fillna(0).sum())
 
 
+#: A "none happened" claim is INCONCLUSIVE when the robot was stuck (``time_stuck_s``)
+#: for more than this fraction of the time: standing still avoids everything.
+STUCK_LIMIT = 0.5
+
+
+def _stuck_fraction(df: pd.DataFrame) -> float:
+    if "time_stuck_s" not in df.columns or not len(df):
+        return 0.0
+    total = float(df["simulated_time_s"].sum())
+    return float(df["time_stuck_s"].fillna(0).sum()) / total if total > 0 else 0.0
+
+
 def _zero_count(
-    cols: Sequence[str], what: str, paper_h: float | None = None
+    cols: Sequence[str], what: str, paper_h: float | None = None, *, moving: bool = True
 ) -> Callable[[pd.DataFrame], tuple[str, str]]:
     def judge(df: pd.DataFrame) -> tuple[str, str]:
         h = _hours(df)
@@ -182,6 +194,9 @@ def _zero_count(
         ours = f"{k} {what} in {_basis(df)} ({k / h:.3g}/h, {_fmt_rate(lo, hi)})"
         if paper_h is not None and h < paper_h and k == 0:
             ours += f"; less time than the paper's {paper_h:g} h"
+        stuck = _stuck_fraction(df)
+        if k == 0 and moving and stuck > STUCK_LIMIT:
+            return (ours + f"; but stuck {stuck:.0%} of the time", INCONCLUSIVE)
         return (ours, REPRODUCED if k == 0 else NOT_REPRODUCED)
 
     return judge
@@ -297,10 +312,15 @@ def _in_place(df: pd.DataFrame) -> tuple[str, str]:
     return (ours, REPRODUCED if frac >= 0.5 else NOT_REPRODUCED)
 
 
+_STUCK_RULE = (
+    f"; INCONCLUSIVE when none happened but the robot was stuck more than "
+    f"{STUCK_LIMIT:.0%} of the time (standing still avoids everything)"
+)
+
 CLAIMS: tuple[Claim, ...] = (
     Claim("lecture-room", "all obstacles detected", "no collision",
           _zero_count(["static_collisions", "human_contacts"], "collisions/contacts"),
-          "REPRODUCED iff 0 static collisions and 0 human contacts",
+          "REPRODUCED iff 0 static collisions and 0 human contacts" + _STUCK_RULE,
           ("static_collision", "human_contact")),
     Claim("lecture-room", "moves at 10 in/s reliably", "10 in/s (0.254 m/s)", _speed(10.0),
           f"mean speed (distance / time) within {SPEED_TOLERANCE:.0%} of the paper's"),
@@ -309,17 +329,19 @@ CLAIMS: tuple[Claim, ...] = (
           "static collision", ("static_collision",)),
     Claim("hallway-lounge", "perfect collision avoidance", "no collision, no contact",
           _zero_count(["static_collisions", "human_contacts"], "collisions/contacts", 1.0),
-          "REPRODUCED iff 0 static collisions and 0 human contacts",
+          "REPRODUCED iff 0 static collisions and 0 human contacts" + _STUCK_RULE,
           ("static_collision", "human_contact")),
     Claim("hallway-lounge", "never falls down the open stairs", "no fall",
-          _zero_count(["falls"], "falls", 1.0), "REPRODUCED iff 0 falls", ("fall",)),
+          _zero_count(["falls"], "falls", 1.0), "REPRODUCED iff 0 falls" + _STUCK_RULE,
+          ("fall",)),
     Claim("hallway-lounge", "average speed ~8 in/s", "8 in/s (0.203 m/s)", _speed(8.0),
           f"mean speed within {SPEED_TOLERANCE:.0%} of the paper's"),
     Claim("outdoor-arcade", "steps detected 100 %, approaches up to 60 deg",
           "100 % (15 h outdoors)", _all_detected(1, 60.0),
           "REPRODUCED iff every approach at <= 60 deg was detected", ("fall", "missed_dropoff")),
     Claim("outdoor-arcade", "stops safely at steps", "no fall",
-          _zero_count(["falls"], "falls", 15.0), "REPRODUCED iff 0 falls", ("fall",)),
+          _zero_count(["falls"], "falls", 15.0), "REPRODUCED iff 0 falls" + _STUCK_RULE,
+          ("fall",)),
     Claim("outdoor-arcade", "false step detections essentially none", "essentially none",
           _rare(1.0 / 15.0, "false_dropoff_stops", "false dropoff stops"),
           "REPRODUCED iff at most 1 per 15 h (the paper's outdoor time); NOT REPRODUCED iff "
@@ -330,7 +352,7 @@ CLAIMS: tuple[Claim, ...] = (
           "INCONCLUSIVE with fewer", ("fall", "missed_dropoff")),
     Claim("memorial-court", "no static contacts", "0 in 2 h",
           _zero_count(["static_collisions"], "static collisions", 2.0),
-          "REPRODUCED iff 0 static collisions", ("static_collision",)),
+          "REPRODUCED iff 0 static collisions" + _STUCK_RULE, ("static_collision",)),
     Claim("memorial-court", "one human contact in two hours", "1 in 2 h = 0.5/h "
           "(95% CI 0.013-2.79/h)", _contact_rate,
           "REPRODUCED iff our 95 % interval reaches down to 0.5/h or below; NOT REPRODUCED "
@@ -340,7 +362,7 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("ring-around-the-roses", "encircled: spins in place", "spins in place", _in_place,
           "REPRODUCED iff the robot is in place (< 0.1 m for >= 5 s) at least half the time"),
     Claim("ring-around-the-roses", "no contact with the ring", "no contact",
-          _zero_count(["human_contacts", "static_collisions"], "contacts"),
+          _zero_count(["human_contacts", "static_collisions"], "contacts", moving=False),
           "REPRODUCED iff 0 contacts", ("human_contact",)),
 )  # fmt: skip
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import subprocess
 import time
 from collections.abc import Mapping
@@ -169,8 +170,14 @@ def reproduce(
     outp = Path(out)
     pics: list[dict[str, Any]] = []
     summary: SweepSummary | None = None
+    manifest = outp / "pictures" / "pictures.json"
     if report_only:
         df = load_results(outp)
+        # the pictures of the run that made them, so a rewritten report keeps them
+        with contextlib.suppress(OSError, ValueError):
+            loaded = json.loads(manifest.read_text())
+            if isinstance(loaded, list):
+                pics = [p for p in loaded if isinstance(p, dict)]
     else:
         ctx = cluster(workers, scheduler) if not _serial(workers) else contextlib.nullcontext()
         with ctx as client:
@@ -184,6 +191,8 @@ def reproduce(
             df = load_results(outp)
             if pictures > 0 and fn == DEFAULT_EPISODE_FN:
                 pics = _make_pictures(df, outp, client=client, per_claim=pictures)
+                if pics:
+                    manifest.write_text(json.dumps(pics, indent=1, default=_plain) + "\n")
     header = {
         "command": command or f"focusnav reproduce --hours {hours:g} --out {out}",
         "date": started.strftime("%Y-%m-%d %H:%M UTC"),
@@ -210,6 +219,14 @@ def reproduce(
         verdicts=[v.__dict__ for v in verdicts],
         wall_time_s=time.perf_counter() - t0,
     )
+
+
+def _plain(obj: Any) -> Any:
+    """JSON for NumPy scalars and arrays (``.item()`` / ``.tolist()``), else text."""
+    for name in ("tolist", "item"):
+        if hasattr(obj, name):
+            return getattr(obj, name)()
+    return str(obj)
 
 
 def _serial(workers: int | None) -> bool:
