@@ -188,6 +188,51 @@ def test_tie_keep_follows_the_last_turn() -> None:
     assert fixed.step(centred).omega > 0
 
 
+# A corner: the left wall fills the left columns (v = 0, turn right); a few degrees later
+# the other wall fills the right columns (v = 0, turn left); then the left wall again.
+LEFT_WALL = grid("11110000", "11200000", "12000000", "11111111", "11111111")
+RIGHT_WALL = grid("00002111", "00000211", "00000021", "11111111", "11111111")
+
+
+def test_steer_hold_keeps_turning_in_place_out_of_a_corner() -> None:
+    held = PaperController()  # steer="hold"
+    first = held.step(LEFT_WALL)
+    assert first.v == 0.0 and first.omega < 0 and first.reason == "avoid"
+    for labels in (RIGHT_WALL, LEFT_WALL, RIGHT_WALL):
+        cmd = held.step(labels)
+        each = PaperController(steer="each-cycle").step(labels)
+        # same speeds and turn rate as the literal rule; only the direction is kept
+        assert cmd.v == each.v == 0.0 and abs(cmd.omega) == abs(each.omega)
+        assert cmd.omega < 0
+    assert held.step(on_floor()).reason == "clear"  # released
+    assert held.step(RIGHT_WALL).omega > 0  # the next in-place turn chooses afresh
+
+
+def test_steer_each_cycle_rocks_in_a_corner() -> None:
+    ctrl = PaperController(steer="each-cycle")
+    signs = [math.copysign(1, ctrl.step(m).omega) for m in (LEFT_WALL, RIGHT_WALL) * 2]
+    assert signs == [-1, 1, -1, 1]
+
+
+def test_steer_hold_does_not_apply_while_moving() -> None:
+    # an obstacle at the left (v > 0): turn right; then at the right: turn left, as the paper
+    ctrl = PaperController()
+    assert ctrl.step(on_floor(r2c1="2")).omega < 0
+    cmd = ctrl.step(on_floor(r2c6="2"))
+    assert cmd.v > 0 and cmd.omega > 0
+
+
+def test_steer_hold_is_released_by_a_dropoff_turn() -> None:
+    ctrl = PaperController()
+    assert ctrl.step(LEFT_WALL).omega < 0
+    dropoff = grid("00000000", "00000000", "00000000", "11000000", "00000000")
+    turn = ctrl.step(dropoff)
+    assert turn.reason == "dropoff-turn"
+    while ctrl.turning:
+        ctrl.step(dropoff)
+    assert ctrl.step(RIGHT_WALL).omega > 0
+
+
 def test_unknown_counts_as_close() -> None:
     cmd = PaperController().step(on_floor(r0c0="U"))
     assert cmd.reason == "avoid"
@@ -325,6 +370,7 @@ def test_grid_is_fixed_until_reset() -> None:
         ({"unknown": "far"}, "unknown"),
         ({"invalid": "ignore"}, "invalid"),
         ({"during_turn": "abort"}, "during_turn"),
+        ({"steer": "hld"}, "steer.*did you mean 'hold'"),
         ({"corridor": "middel"}, "corridor.*did you mean 'middle'"),
         ({"corridor": np.ones((2, 2, 2), dtype=bool)}, "corridor"),
         ({"corridor": [0, 1]}, "corridor"),
@@ -340,6 +386,7 @@ def test_bad_options_raise_config_error(kwargs: dict[str, object], match: str) -
 def test_options_are_reported() -> None:
     opts = PaperController(tie="right").options
     assert opts["tie"] == "right" and opts["period_s"] == 0.25 and opts["corridor"] == "middle"
+    assert opts["steer"] == "hold"
 
 
 def test_command_validation_and_dict() -> None:

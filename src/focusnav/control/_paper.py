@@ -46,6 +46,7 @@ Tie = Literal["keep", "left", "right"]
 UnknownMode = Literal["close", "stop"]
 InvalidMode = Literal["stop", "close"]
 DuringTurn = Literal["ignore", "resume-when-clear"]
+Steer = Literal["hold", "each-cycle"]
 
 
 def _choice(name: str, value: object, choices: tuple[str, ...]) -> str:
@@ -99,6 +100,15 @@ class PaperController:
     - ``tie`` (left and right halves sum equally while turning): ``"keep"`` (default)
       turns the way the robot last turned, so it does not dither in front of a centred
       obstacle (left, CCW, before any turn); ``"left"`` or ``"right"`` always pick that side.
+    - ``steer`` (the turn direction while turning in place): ``"hold"`` (default) keeps
+      the direction of the first in-place turn-away (``v = 0``) until a map reads
+      ``"clear"`` (or a dropoff turn starts); while the robot still moves (``v > 0``) the
+      direction is chosen every cycle as the paper says. Without it, a robot facing a
+      corner sees one wall on its left, turns right, sees the other wall on its right,
+      turns back, and rocks between the two for ever (in the lecture-room scenario, over
+      90 % of a 10-minute run). ``"each-cycle"`` is the literal rule. Turning in place
+      moves no part of the cylindrical body, so holding the direction cannot bring the
+      robot nearer an obstacle; speeds are never changed by it.
     - ``unknown`` (UNKNOWN cells): ``"close"`` (default) counts every UNKNOWN cell as the
       nearest label ``n-1``, i.e. an obstacle (DESIGN §8: UNKNOWN in the forward corridor
       counts as an obstacle; counting it everywhere is what keeps the speed monotone).
@@ -136,7 +146,7 @@ class PaperController:
     n_labels : int
         Number of depth categories (cameras), ``>= 3``; labels must lie in ``[0, n_labels)``
         or be -1/-2.
-    rotation, tie, unknown, invalid, corridor, during_turn
+    rotation, tie, steer, unknown, invalid, corridor, during_turn
         See above.
     dropoff_far_cells : int, optional
         Dropoff when *more than* this many bottom-row cells read 'far'. Default: a quarter
@@ -169,6 +179,7 @@ class PaperController:
         invalid: InvalidMode = "stop",
         corridor: str | ArrayLike = "middle",
         during_turn: DuringTurn = "ignore",
+        steer: Steer = "hold",
         dropoff_far_cells: int | None = None,
         grid: tuple[int, int] | None = None,
     ) -> None:
@@ -194,6 +205,7 @@ class PaperController:
         self._unknown = _choice("unknown", unknown, ("close", "stop"))
         self._invalid = _choice("invalid", invalid, ("stop", "close"))
         self._during_turn = _choice("during_turn", during_turn, ("ignore", "resume-when-clear"))
+        self._steer = _choice("steer", steer, ("hold", "each-cycle"))
         self._corridor_spec = self._check_corridor(corridor)
         if dropoff_far_cells is not None and (
             isinstance(dropoff_far_cells, bool)
@@ -220,9 +232,10 @@ class PaperController:
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
-        """Forget the turn in progress, the last turn direction and the learned grid."""
+        """Forget the turn in progress, the last and held turn directions and the grid."""
         self._turn_remaining = 0.0
         self._turn_sign = 0
+        self._hold_sign = 0
         self._last_sign = 0
         self._grid = self._grid_option
         self._corridor: NDArray[np.bool_] | None = None
@@ -269,6 +282,7 @@ class PaperController:
             "invalid": self._invalid,
             "corridor": spec if isinstance(spec, str) else spec.tolist(),
             "during_turn": self._during_turn,
+            "steer": self._steer,
             "dropoff_far_cells": self._dropoff_far,
             "grid": None if self._grid_option is None else list(self._grid_option),
         }
@@ -304,7 +318,8 @@ class PaperController:
             return self._turn_cycle()
         out = self._law(lab)
         if isinstance(out, Command):
-            return self._remember(out)
+            return self._remember(self._steered(out))
+        self._hold_sign = 0
         self._turn_sign = out
         self._turn_remaining = math.pi
         return self._turn_cycle()
@@ -314,6 +329,20 @@ class PaperController:
         if cmd.omega != 0.0:
             self._last_sign = 1 if cmd.omega > 0 else -1
         return cmd
+
+    def _steered(self, cmd: Command) -> Command:
+        """Apply ``steer="hold"``: keep the first in-place turn's direction until clear."""
+        if cmd.reason == "clear":
+            self._hold_sign = 0
+            return cmd
+        if self._steer != "hold" or cmd.v != 0.0 or cmd.omega == 0.0:
+            return cmd
+        if cmd.reason not in ("avoid", "unknown"):
+            return cmd
+        if self._hold_sign == 0:
+            self._hold_sign = 1 if cmd.omega > 0 else -1
+            return cmd
+        return Command(0.0, self._hold_sign * abs(cmd.omega), cmd.reason)
 
     def _turn_cycle(self) -> Command:
         step = min(OMEGA_MAX_RAD_S, self._turn_remaining / self._period)
