@@ -204,7 +204,10 @@ def test_steer_hold_keeps_turning_in_place_out_of_a_corner() -> None:
         # same speeds and turn rate as the literal rule; only the direction is kept
         assert cmd.v == each.v == 0.0 and abs(cmd.omega) == abs(each.omega)
         assert cmd.omega < 0
-    assert held.step(on_floor()).reason == "clear"  # released
+    assert held.step(on_floor()).reason == "clear"  # one clear map: still held
+    assert held.step(RIGHT_WALL).omega < 0
+    for _ in range(4):  # 1 s of clear maps lets go
+        assert held.step(on_floor()).reason == "clear"
     assert held.step(RIGHT_WALL).omega > 0  # the next in-place turn chooses afresh
 
 

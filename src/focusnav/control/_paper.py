@@ -48,6 +48,9 @@ InvalidMode = Literal["stop", "close"]
 DuringTurn = Literal["ignore", "resume-when-clear"]
 Steer = Literal["hold", "each-cycle"]
 
+#: ``steer="hold"`` lets go of the held direction after this long of clear maps (s).
+HOLD_RELEASE_S = 1.0
+
 
 def _choice(name: str, value: object, choices: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in choices:
@@ -101,14 +104,16 @@ class PaperController:
       turns the way the robot last turned, so it does not dither in front of a centred
       obstacle (left, CCW, before any turn); ``"left"`` or ``"right"`` always pick that side.
     - ``steer`` (the turn direction while turning in place): ``"hold"`` (default) keeps
-      the direction of the first in-place turn-away (``v = 0``) until a map reads
-      ``"clear"`` (or a dropoff turn starts); while the robot still moves (``v > 0``) the
-      direction is chosen every cycle as the paper says. Without it, a robot facing a
-      corner sees one wall on its left, turns right, sees the other wall on its right,
-      turns back, and rocks between the two for ever (in the lecture-room scenario, over
-      90 % of a 10-minute run). ``"each-cycle"`` is the literal rule. Turning in place
-      moves no part of the cylindrical body, so holding the direction cannot bring the
-      robot nearer an obstacle; speeds are never changed by it.
+      the direction of the first in-place turn-away (``v = 0``) until the maps have read
+      ``"clear"`` for ``HOLD_RELEASE_S`` (1 s, 4 cycles), or a dropoff turn starts; while
+      the robot moves (``v > 0``) the direction is chosen every cycle as the paper says.
+      Without it, a robot facing a corner sees one wall on its left, turns right, sees
+      the other wall on its right, turns back, and rocks between the two for ever (in the
+      lecture-room scenario, stuck for most of a 10-minute run). One clear map is not
+      enough to let go: beside a wall, a few degrees of turn show a clear view, the wall
+      comes back and the robot would turn back. ``"each-cycle"`` is the literal rule.
+      Turning in place moves no part of the cylindrical body, so holding the direction
+      cannot bring the robot nearer an obstacle; speeds are never changed by it.
     - ``unknown`` (UNKNOWN cells): ``"close"`` (default) counts every UNKNOWN cell as the
       nearest label ``n-1``, i.e. an obstacle (DESIGN §8: UNKNOWN in the forward corridor
       counts as an obstacle; counting it everywhere is what keeps the speed monotone).
@@ -206,6 +211,7 @@ class PaperController:
         self._invalid = _choice("invalid", invalid, ("stop", "close"))
         self._during_turn = _choice("during_turn", during_turn, ("ignore", "resume-when-clear"))
         self._steer = _choice("steer", steer, ("hold", "each-cycle"))
+        self._release_cycles = max(1, math.ceil(HOLD_RELEASE_S / period - 1e-9))
         self._corridor_spec = self._check_corridor(corridor)
         if dropoff_far_cells is not None and (
             isinstance(dropoff_far_cells, bool)
@@ -236,6 +242,7 @@ class PaperController:
         self._turn_remaining = 0.0
         self._turn_sign = 0
         self._hold_sign = 0
+        self._clear_cycles = 0
         self._last_sign = 0
         self._grid = self._grid_option
         self._corridor: NDArray[np.bool_] | None = None
@@ -333,8 +340,11 @@ class PaperController:
     def _steered(self, cmd: Command) -> Command:
         """Apply ``steer="hold"``: keep the first in-place turn's direction until clear."""
         if cmd.reason == "clear":
-            self._hold_sign = 0
+            self._clear_cycles += 1
+            if self._clear_cycles >= self._release_cycles:
+                self._hold_sign = 0
             return cmd
+        self._clear_cycles = 0
         if self._steer != "hold" or cmd.v != 0.0 or cmd.omega == 0.0:
             return cmd
         if cmd.reason not in ("avoid", "unknown"):
