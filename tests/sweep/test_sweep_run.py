@@ -159,3 +159,20 @@ def test_cli_exit_codes_and_file(tmp_path: Path, capsys: pytest.CaptureFixture[s
     df = load_results(tmp_path / "from-file")
     assert len(df) == 2 * 2 * 2  # --seeds overrode the file's 0-2
     assert sorted(df["param.rig.pitch_deg"].unique()) == [30, 35]
+
+
+def _worker_env() -> dict[str, str | None]:
+    keys = ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS")
+    return {k: os.environ.get(k) for k in keys}
+
+
+def test_local_workers_keep_thread_caps_but_not_the_malloc_override() -> None:
+    # distributed's default MALLOC_TRIM_THRESHOLD_ turns off glibc's adaptive mmap
+    # threshold: every frame-sized array page-faults again (a third of the CPU in the kernel).
+    from focusnav.sweep._run import cluster
+
+    if "MALLOC_TRIM_THRESHOLD_" in os.environ:
+        pytest.skip("MALLOC_TRIM_THRESHOLD_ is set in this process; workers inherit it")
+    with cluster(workers=1) as client:
+        envs = list(client.run(_worker_env).values())
+    assert envs == [{"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1"}]

@@ -168,10 +168,18 @@ def cluster(workers: int | None = None, scheduler: str | None = None) -> Iterato
     # no half-assigned backlog).
     # allowed-failures 1: an episode that kills its worker (a segfault in a kernel) is
     # retried once, then recorded as failed, instead of taking down three more workers.
+    # Worker environment: distributed's default sets MALLOC_TRIM_THRESHOLD_=65536, which
+    # also turns off glibc's adaptive mmap threshold, so every frame-sized array is a fresh
+    # mmap and page-faults again: a third of an episode's CPU time went to the kernel
+    # (measured: 8 s of empty-floor, 12.8 s system time with it, 1.8 s without). Keep the
+    # thread caps (one core per worker), drop the malloc override.
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
     with dask.config.set(
         {
             "distributed.scheduler.worker-saturation": 1.0,
             "distributed.scheduler.allowed-failures": 1,
+            "distributed.nanny.pre-spawn-environ": environ,
         }
     ):
         cluster = distributed.LocalCluster(
