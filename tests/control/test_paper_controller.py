@@ -10,6 +10,7 @@ import pytest
 import focusnav
 from focusnav import Command, ConfigError, InputError, PaperController
 from focusnav.control import (
+    HOLD_RELEASE_S,
     OMEGA_GAIN,
     OMEGA_GAIN_RAD_S,
     OMEGA_MAX,
@@ -206,7 +207,7 @@ def test_steer_hold_keeps_turning_in_place_out_of_a_corner() -> None:
         assert cmd.omega < 0
     assert held.step(on_floor()).reason == "clear"  # one clear map: still held
     assert held.step(RIGHT_WALL).omega < 0
-    for _ in range(4):  # 1 s of clear maps lets go
+    for _ in range(round(HOLD_RELEASE_S / 0.25)):  # 1 s of clear maps lets go
         assert held.step(on_floor()).reason == "clear"
     assert held.step(RIGHT_WALL).omega > 0  # the next in-place turn chooses afresh
 

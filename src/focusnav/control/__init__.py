@@ -6,6 +6,7 @@
 
 from focusnav.control._command import Command
 from focusnav.control._paper import (
+    HOLD_RELEASE_S,
     OMEGA_GAIN,
     OMEGA_GAIN_RAD_S,
     OMEGA_MAX,
@@ -16,6 +17,7 @@ from focusnav.control._paper import (
 )
 
 __all__ = [
+    "HOLD_RELEASE_S",
     "OMEGA_GAIN",
     "OMEGA_GAIN_RAD_S",
     "OMEGA_MAX",

@@ -345,9 +345,8 @@ class PaperController:
                 self._hold_sign = 0
             return cmd
         self._clear_cycles = 0
-        if self._steer != "hold" or cmd.v != 0.0 or cmd.omega == 0.0:
-            return cmd
-        if cmd.reason not in ("avoid", "unknown"):
+        turning_in_place = cmd.v == 0.0 and cmd.omega != 0.0 and cmd.reason in ("avoid", "unknown")
+        if self._steer != "hold" or not turning_in_place:
             return cmd
         if self._hold_sign == 0:
             self._hold_sign = 1 if cmd.omega > 0 else -1
