@@ -148,6 +148,9 @@ def test_world_build(worlds: list[barn.BarnWorld]) -> None:
     assert (cyl[0].x, cyl[0].y) == pytest.approx((float(x), float(y)))
     assert world.start == barn.START
     assert world.floor_height(*barn.GOAL) == 0.0
+    # BARN's ground has no edge: 20 m out of the open end behind the start is still floor
+    assert world.floor_height(barn.START[0], barn.START[1] - 20.0) == 0.0
+    assert world.floor_height(barn.START[0] + 20.0, barn.START[1]) == 0.0
     robot = Nomad150()
     assert not any(
         body_overlaps(p, barn.START[0], barn.START[1], 0.0, robot) for p in world.primitives

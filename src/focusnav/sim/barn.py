@@ -57,6 +57,7 @@ __all__ = [
     "CELL_M",
     "CYLINDER_HEIGHT_M",
     "CYLINDER_RADIUS_M",
+    "FLOOR_MARGIN_M",
     "GOAL",
     "START",
     "SUCCESS_RADIUS_M",
@@ -84,6 +85,10 @@ START = (-2.25, 3.0, math.pi / 2)
 #: Goal, 10 m ahead of the start.
 GOAL = (-2.25, 13.0)
 SUCCESS_RADIUS_M = 1.0
+#: How far the floor runs past the field, the start and the goal on every side (m).
+#: BARN's Gazebo ground plane has no edge; a floor that ended 1.5 m behind the start let
+#: a robot that wandered out of the field's open end fall off the simulated world.
+FLOOR_MARGIN_M = 25.0
 #: The reference robot's speed (Jackal, 2 m/s) and BARN's time limit for it.
 BARN_SPEED_M_S = 2.0
 BARN_TIME_LIMIT_S = 100.0
@@ -291,9 +296,11 @@ def build_world(
     """The simulator world of a BARN grid.
 
     Every occupied cell becomes a textured cylinder (radius 0.075 m, height 1 m) at its
-    cell centre, on a textured floor covering the field, the start and the goal with 1.5 m
-    to spare. Nothing else is added: BARN's field is open at both ends and bounded by the
-    two wall rows of the grid itself.
+    cell centre, on a textured floor covering the field, the start and the goal with
+    :data:`FLOOR_MARGIN_M` to spare (BARN's ground plane has no edge, so leaving the field
+    is not a fall). Nothing else is added: BARN's field is open at both ends and bounded
+    by the two wall rows of the grid itself. The world's bounds (the top-down plot) keep
+    1.5 m around the field, the start and the goal.
     """
     x0, y0 = cell_to_world(0, 0)
     x1, y1 = cell_to_world(GRID_SHAPE[0] - 1, GRID_SHAPE[1] - 1)
@@ -304,7 +311,9 @@ def build_world(
         float(max(y1, GOAL[1])) + 1.5,
     )
     b = WorldBuilder(bounds=bounds, start=START, name=f"barn-{world.index}")
-    b.floor(bounds, z=0.0, material=floor, name="floor")
+    m = FLOOR_MARGIN_M
+    ground = (bounds[0] - m, bounds[1] - m, bounds[2] + m, bounds[3] + m)
+    b.floor(ground, z=0.0, material=floor, name="floor")
     for k, (x, y) in enumerate(world.obstacle_centres()):
         b.cylinder(
             float(x),
