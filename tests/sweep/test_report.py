@@ -291,3 +291,49 @@ def test_sensitivity_sections(tmp_path: Path) -> None:
     assert (tmp_path / "sensitivity_floor.png").stat().st_size > 1000
     # the main table is there and says NO DATA without main episodes
     assert "**NO DATA**" in text
+
+
+def test_pictures_only_pictures_an_interrupted_run_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import focusnav.sweep._replay as replay
+
+    out = tmp_path / "rep"
+    args = ["reproduce", "--hours", "0.5", "--episode", "60", "--out", str(out), "--serial",
+            "--no-sensitivity", "--no-progress", "--pictures-only"]  # fmt: skip
+    # nothing stored yet: a clear error, no traceback
+    assert main(args) != 0
+    assert "no results.parquet" in capsys.readouterr().err
+    # a stored episode (of the real episode function) with a collision at 42 s
+    rec = execute_episode(Episode("lecture-room", 3, 60.0, fn=SYNTH), "lecture-room")
+    m = json.loads(rec["metrics_json"])
+    m["static_collisions"] = 1
+    m["events"].append({"t": 42.0, "kind": "static_collision", "x": 1, "y": 0, "detail": "leg"})
+    ep = Episode("lecture-room", 3, 60.0)
+    ResultStore(out).write(record_for(ep, label="lecture-room", status="ok", metrics=m))
+    calls: list[tuple[str, int, float]] = []
+
+    def fake_strip(scenario: str, seed: int, params: dict, t: float, png: str, **kw: object):
+        calls.append((scenario, seed, t))
+        Path(png).write_bytes(b"\x89PNG fake")
+        return {"reproduced": True, "cycles": []}
+
+    monkeypatch.setattr(replay, "replay_strip", fake_strip)
+    assert main(args) == 1  # a claim is not reproduced
+    assert ("lecture-room", 3, 42.0) in calls
+    manifest = json.loads((out / "pictures" / "pictures.json").read_text())
+    pic = next(p for p in manifest if p["kind"] == "static_collision")
+    assert (out / pic["png"]).is_file()
+    assert Path(pic["png"]).name in (out / "REPRODUCTION.md").read_text()
+    assert len(load_results(out)) == 1  # no episode was run
+    # a second call replays nothing; a picture whose file is gone is made again
+    n = len(calls)
+    main(args)
+    assert len(calls) == n
+    (out / pic["png"]).unlink()
+    main(args)
+    assert calls[n:] == [("lecture-room", 3, 42.0)]
+    # --report-only and --pictures-only exclude each other
+    capsys.readouterr()
+    assert main([*args, "--report-only"]) == 2
+    assert "not allowed with" in capsys.readouterr().err

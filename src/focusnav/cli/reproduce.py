@@ -61,9 +61,14 @@ def register(subparsers: Any) -> None:
         help="simulator override for every episode (repeatable), e.g. rig.width_px=320",
     )  # fmt: skip
     p.add_argument("--episode-fn", metavar="MODULE:FUNCTION", help=argparse.SUPPRESS)
-    p.add_argument(
+    only = p.add_mutually_exclusive_group()
+    only.add_argument(
         "--report-only", action="store_true", help="rewrite the report from stored results"
     )
+    only.add_argument(
+        "--pictures-only", action="store_true",
+        help="run no episodes: picture the stored failures not pictured yet, rewrite the report",
+    )  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON on stdout")
     p.set_defaults(func=run)
@@ -102,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         command=command,
         report_only=args.report_only,
+        pictures_only=args.pictures_only,
         overrides=overrides,
     )
     verdicts = summary["verdicts"]

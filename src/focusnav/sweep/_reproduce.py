@@ -6,11 +6,13 @@ import contextlib
 import json
 import subprocess
 import time
-from collections.abc import Mapping
+import zlib
+from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from focusnav._util import ConfigError, InputError
 from focusnav.sweep._experiments import evaluate, plan, with_overrides
 from focusnav.sweep._report import (
     SENSITIVITY_DROPOFF_LABEL,
@@ -126,6 +128,7 @@ def reproduce(
     progress: bool = True,
     command: str = "",
     report_only: bool = False,
+    pictures_only: bool = False,
     overrides: Mapping[str, ParamValue] | None = None,
 ) -> ReproductionSummary:
     """Run the paper's experiments (and the sensitivity sweeps) and write the report.
@@ -153,6 +156,10 @@ def reproduce(
         The command line, shown in the report.
     report_only : bool
         Do not run anything: rewrite the report from the stored results.
+    pictures_only : bool
+        Run no episodes: replay and picture the stored results' failures (those not
+        pictured yet), then rewrite the report. For a run that was interrupted before its
+        picture stage.
     overrides : mapping, optional
         Simulator overrides for every episode (e.g. another rig); shown in the report.
 
@@ -167,30 +174,36 @@ def reproduce(
         specs += sensitivity_plan(
             dropoff_seeds=dropoff_seeds, dropoff_episode_s=dropoff_episode_s, overrides=overrides
         )
+    if report_only and pictures_only:
+        raise ConfigError("reproduce: give report_only or pictures_only, not both")
     outp = Path(out)
-    pics: list[dict[str, Any]] = []
     summary: SweepSummary | None = None
     manifest = outp / "pictures" / "pictures.json"
+    # the pictures made so far, so a rewritten report keeps them and none is made twice
+    pics: list[dict[str, Any]] = []
+    with contextlib.suppress(OSError, ValueError):
+        loaded = json.loads(manifest.read_text())
+        if isinstance(loaded, list):
+            pics = [p for p in loaded if isinstance(p, dict)]
     if report_only:
         df = load_results(outp)
-        # the pictures of the run that made them, so a rewritten report keeps them
-        with contextlib.suppress(OSError, ValueError):
-            loaded = json.loads(manifest.read_text())
-            if isinstance(loaded, list):
-                pics = [p for p in loaded if isinstance(p, dict)]
     else:
+        if pictures_only and not (outp / "results.parquet").exists():
+            raise InputError(f"--out {out}: no results.parquet to picture (run without "
+                             "--pictures-only first)")  # fmt: skip
         ctx = cluster(workers, scheduler) if not _serial(workers) else contextlib.nullcontext()
         with ctx as client:
-            summary = run_sweep(
-                specs,
-                out=outp,
-                client=client,
-                serial=client is None,
-                progress=progress,
-            )
+            if not pictures_only:
+                summary = run_sweep(
+                    specs,
+                    out=outp,
+                    client=client,
+                    serial=client is None,
+                    progress=progress,
+                )
             df = load_results(outp)
             if pictures > 0 and fn == DEFAULT_EPISODE_FN:
-                pics = _make_pictures(df, outp, client=client, per_claim=pictures)
+                pics = _make_pictures(df, outp, client=client, per_claim=pictures, made=pics)
                 if pics:
                     manifest.write_text(json.dumps(pics, indent=1, default=_plain) + "\n")
     header = {
@@ -208,7 +221,7 @@ def reproduce(
         header["workers"] = workers
     elif scheduler is not None:
         header["workers"] = f"cluster at {scheduler}"
-    if report_only:
+    if report_only or pictures_only:
         header.pop("wall_time_s")
     path = write_report(outp, header=header, pictures=pics)
     main = df[df["label"].isin({s.label for s in plan(hours, episode_s=episode_s)})]
@@ -233,7 +246,24 @@ def _serial(workers: int | None) -> bool:
     return workers == 0
 
 
-def _make_pictures(df: Any, out: Path, *, client: Any, per_claim: int) -> list[dict[str, Any]]:
+def _picture_id(r: Mapping[str, Any]) -> tuple[Any, ...]:
+    return (r.get("claim"), r.get("label"), r.get("seed"), r.get("t"), r.get("kind"),
+            json.dumps(r.get("params") or {}, sort_keys=True, default=str))  # fmt: skip
+
+
+def _make_pictures(
+    df: Any,
+    out: Path,
+    *,
+    client: Any,
+    per_claim: int,
+    made: Sequence[Mapping[str, Any]] = (),
+) -> list[dict[str, Any]]:
+    """Replay and picture the failures :func:`picture_requests` asks for.
+
+    A request already in ``made`` (the manifest of an earlier call) whose PNG is on disk
+    is taken from there, not replayed again.
+    """
     from focusnav.sweep._experiments import EXPERIMENTS
     from focusnav.sweep._replay import replay_strip
 
@@ -242,34 +272,41 @@ def _make_pictures(df: Any, out: Path, *, client: Any, per_claim: int) -> list[d
     if not reqs:
         return []
     (out / "pictures").mkdir(exist_ok=True)
+    done = {_picture_id(p): p for p in made if p.get("png") and (out / str(p["png"])).is_file()}
+    reused: dict[int, dict[str, Any]] = {}
     jobs = []
     for i, r in enumerate(reqs):
-        rel = f"pictures/{i:02d}-{r['label']}-seed{r['seed']}-{r['kind']}.png"
+        if _picture_id(r) in done:
+            reused[i] = dict(done[_picture_id(r)])
+            continue
         # a missed dropoff is replayed to the start of its approach
         kind = "dropoff_approach" if r["kind"] == "missed_dropoff" else r["kind"]
-        rel = rel.replace("-.png", "-typical.png")
-        kwargs: dict[str, Any] = {"kind": kind, "cycles": 3}
-        jobs.append(
-            (r, rel, (r["scenario"], r["seed"], r["params"], r["t"], str(out / rel)), kwargs)
+        params = r.get("params") or {}
+        tag = f"-{zlib.crc32(json.dumps(params, sort_keys=True, default=str).encode()):08x}"
+        rel = (
+            f"pictures/{r['label']}-seed{r['seed']}{tag if params else ''}"
+            f"-{r['kind'] or 'typical'}-{float(r['t']):.2f}s.png"
         )
+        kwargs: dict[str, Any] = {"kind": kind, "cycles": 3}
+        jobs.append((i, r, rel, (r["scenario"], r["seed"], params, r["t"], str(out / rel)), kwargs))
     results: list[Any] = []
     if client is None:
-        for _, _, args, kwargs in jobs:
+        for *_, args, kwargs in jobs:
             try:
                 results.append(replay_strip(*args, **kwargs))
             except Exception as exc:  # a picture must not sink the report
                 results.append(exc)
     else:
-        futs = [client.submit(replay_strip, *a, **kw, pure=False) for _, _, a, kw in jobs]
+        futs = [client.submit(replay_strip, *a, **kw, pure=False) for *_, a, kw in jobs]
         for f in futs:
             try:
                 results.append(f.result())
             except Exception as exc:
                 results.append(exc)
-    pics = []
-    for (r, rel, _, _), res in zip(jobs, results, strict=True):
+    made_now: dict[int, dict[str, Any]] = {}
+    for (i, r, rel, _, _), res in zip(jobs, results, strict=True):
         if isinstance(res, BaseException):
-            pics.append({**r, "png": None, "error": f"{type(res).__name__}: {res}"})
-            continue
-        pics.append({**r, **res, "png": rel})
-    return pics
+            made_now[i] = {**r, "png": None, "error": f"{type(res).__name__}: {res}"}
+        else:
+            made_now[i] = {**r, **res, "png": rel}
+    return [reused[i] if i in reused else made_now[i] for i in range(len(reqs))]
