@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import subprocess
+import sys
 import time
 import zlib
 from collections.abc import Mapping, Sequence
@@ -203,7 +204,9 @@ def reproduce(
                 )
             df = load_results(outp)
             if pictures > 0 and fn == DEFAULT_EPISODE_FN:
-                pics = _make_pictures(df, outp, client=client, per_claim=pictures, made=pics)
+                pics = _make_pictures(
+                    df, outp, client=client, per_claim=pictures, made=pics, progress=progress
+                )
                 if pics:
                     manifest.write_text(json.dumps(pics, indent=1, default=_plain) + "\n")
     header = {
@@ -258,12 +261,15 @@ def _make_pictures(
     client: Any,
     per_claim: int,
     made: Sequence[Mapping[str, Any]] = (),
+    progress: bool = False,
 ) -> list[dict[str, Any]]:
     """Replay and picture the failures :func:`picture_requests` asks for.
 
     A request already in ``made`` (the manifest of an earlier call) whose PNG is on disk
-    is taken from there, not replayed again.
+    is taken from there, not replayed again. ``progress``: a bar on stderr over the replays.
     """
+    from tqdm.auto import tqdm
+
     from focusnav.sweep._experiments import EXPERIMENTS
     from focusnav.sweep._replay import replay_strip
 
@@ -290,19 +296,30 @@ def _make_pictures(
         kwargs: dict[str, Any] = {"kind": kind, "cycles": 3}
         jobs.append((i, r, rel, (r["scenario"], r["seed"], params, r["t"], str(out / rel)), kwargs))
     results: list[Any] = []
-    if client is None:
-        for *_, args, kwargs in jobs:
-            try:
-                results.append(replay_strip(*args, **kwargs))
-            except Exception as exc:  # a picture must not sink the report
-                results.append(exc)
-    else:
-        futs = [client.submit(replay_strip, *a, **kw, pure=False) for *_, a, kw in jobs]
-        for f in futs:
-            try:
-                results.append(f.result())
-            except Exception as exc:
-                results.append(exc)
+    bar = tqdm(
+        total=len(jobs),
+        desc="pictures",
+        unit="replay",
+        disable=not progress or not jobs,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+    with bar:
+        if client is None:
+            for *_, args, kwargs in jobs:
+                try:
+                    results.append(replay_strip(*args, **kwargs))
+                except Exception as exc:  # a picture must not sink the report
+                    results.append(exc)
+                bar.update(1)
+        else:
+            futs = [client.submit(replay_strip, *a, **kw, pure=False) for *_, a, kw in jobs]
+            for f in futs:
+                try:
+                    results.append(f.result())
+                except Exception as exc:
+                    results.append(exc)
+                bar.update(1)
     made_now: dict[int, dict[str, Any]] = {}
     for (i, r, rel, _, _), res in zip(jobs, results, strict=True):
         if isinstance(res, BaseException):
