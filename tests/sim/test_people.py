@@ -83,6 +83,42 @@ def test_herder_walks_alongside_on_the_side_away_from_the_goal() -> None:
     assert p.x == pytest.approx(0.9, abs=0.05) and p.y == pytest.approx(-0.5, abs=0.05)
 
 
+def test_herder_goes_round_a_robot_in_its_way() -> None:
+    # from behind the robot, the straight line to its spot (ahead, on the right) crosses the
+    # robot: the herder walks round it instead of waiting at its back for ever
+    w = _world(people=[PersonSpec(x=-2.0, y=0.0, behaviour="herd", speed_m_s=1.0, goal=(0.0, 8.0))])
+    c = Crowd(w, rng=np.random.default_rng(0))
+    p = c.people[0]
+    t = 0.0
+    for _ in range(300):
+        t += 0.05
+        c.step(t, 0.05, 0.0, 0.0, 0.0, R)
+        assert math.hypot(p.x, p.y) - R - p.spec.radius_m >= KEEP_GAP_M - 1e-9
+    assert p.x == pytest.approx(0.9, abs=0.05) and p.y == pytest.approx(-0.5, abs=0.05)
+
+
+@pytest.mark.parametrize("behaviour", ["herd", "random_walk", "approach"])
+def test_a_walker_the_robot_drives_into_steps_back(behaviour: str) -> None:
+    w = _world(people=[PersonSpec(x=1.0, y=0.0, behaviour=behaviour, speed_m_s=0.4)])
+    c = Crowd(w, rng=np.random.default_rng(0))
+    p = c.people[0]
+    # the robot has driven up to 1 cm from the person (they never come that close)
+    rx = p.x - (R + p.spec.radius_m + 0.01)
+    before = (p.x, p.y)
+    c.step(1.0, 0.25, rx, 0.0, 0.0, R)
+    gap = math.hypot(p.x - rx, p.y) - R - p.spec.radius_m
+    assert p.x > before[0] and p.y == pytest.approx(before[1])  # straight away from it
+    assert gap == pytest.approx(0.01 + 0.4 * 0.25)
+
+
+def test_a_static_person_stands_their_ground() -> None:
+    w = _world(people=[PersonSpec(x=1.0, y=0.0, behaviour="static")])
+    c = Crowd(w, rng=np.random.default_rng(0))
+    p = c.people[0]
+    c.step(1.0, 0.25, p.x - (R + p.spec.radius_m + 0.01), 0.0, 0.0, R)
+    assert (p.x, p.y) == (1.0, 0.0)
+
+
 def test_ring_closes_around_the_robot_and_holds_hands() -> None:
     w = _world(rings=[RingSpec(children=8, radius_m=1.0, approach_m=1.5)])
     c = Crowd(w, rng=np.random.default_rng(0))

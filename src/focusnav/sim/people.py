@@ -1,8 +1,12 @@
 """Moving people and their behaviours, seeded by the episode's rng.
 
 People are kinematic: each cycle they move towards a target chosen by their behaviour at
-their walking speed, and never step closer than :data:`KEEP_GAP_M` to the robot's body
-(they stop instead), so every contact in a run is one the robot drove into. They walk
+their walking speed, and never step closer than :data:`KEEP_GAP_M` to the robot's body,
+so every contact in a run is one the robot drove into. A step that would come closer is
+taken around the robot instead (sideways, towards the target), or not at all; a walking
+person the robot has driven to within :data:`KEEP_GAP_M` steps back, away from it (people
+get out of the way; without it a herder and a robot that cannot see it pressed against
+each other for the rest of the run). ``static`` people stand their ground. They walk
 through furniture (the sim does not plan their paths); keep their areas clear of it.
 
 Behaviours (:data:`focusnav.sim.world.BEHAVIOURS`):
@@ -125,6 +129,15 @@ class Person:
         rng: np.random.Generator,
     ) -> None:
         """Move for ``dt`` seconds; ``(rx, ry, ryaw)`` the robot's pose, ``rr`` its radius."""
+        s = self.spec
+        walking = s.behaviour != "static" and t >= s.start_s
+        ox, oy = self.x - rx, self.y - ry
+        dist = math.hypot(ox, oy)
+        if walking and dist - rr - s.radius_m < KEEP_GAP_M and dist > 1e-9:
+            # the robot drove up to (or into) them: step back, straight away from it
+            back = s.speed_m_s * dt
+            self.x, self.y = self.x + ox / dist * back, self.y + oy / dist * back
+            return
         target = self._target(t, dt, rx, ry, ryaw, rr, rng)
         if target is None:
             return
@@ -132,14 +145,27 @@ class Person:
         d = math.hypot(dx, dy)
         if d < 1e-9:
             return
-        speed = self.spec.speed_m_s
-        if self.spec.behaviour == "herd":
+        speed = s.speed_m_s
+        if s.behaviour == "herd":
             speed = min(1.5 * speed, d / dt)  # catch up, then settle on the spot
         step = min(speed * dt, d)
         nx, ny = self.x + dx / d * step, self.y + dy / d * step
-        if math.hypot(nx - rx, ny - ry) - rr - self.spec.radius_m < KEEP_GAP_M:
-            return  # would touch the robot: wait
-        self.x, self.y = nx, ny
+        if self._clear(nx, ny, rx, ry, rr):
+            self.x, self.y = nx, ny
+            return
+        # the straight step would touch the robot: go round it, on the side of the target
+        if dist < 1e-9:
+            return
+        tx, ty = -oy / dist, ox / dist
+        if tx * dx + ty * dy < 0:
+            tx, ty = -tx, -ty
+        nx, ny = self.x + tx * step, self.y + ty * step
+        if self._clear(nx, ny, rx, ry, rr):
+            self.x, self.y = nx, ny
+
+    def _clear(self, x: float, y: float, rx: float, ry: float, rr: float) -> bool:
+        """Whether standing at ``(x, y)`` keeps :data:`KEEP_GAP_M` from the robot's body."""
+        return math.hypot(x - rx, y - ry) - rr - self.spec.radius_m >= KEEP_GAP_M
 
 
 @dataclass
