@@ -5,7 +5,6 @@ from __future__ import annotations
 import contextlib
 import json
 import subprocess
-import sys
 import time
 import zlib
 from collections.abc import Mapping, Sequence
@@ -23,7 +22,7 @@ from focusnav.sweep._report import (
     picture_requests,
     write_report,
 )
-from focusnav.sweep._run import SweepSummary, cluster, run_sweep
+from focusnav.sweep._run import SweepSummary, cluster, progress_bar, run_sweep
 from focusnav.sweep._spec import DEFAULT_EPISODE_FN, ParamValue, SweepSpec
 from focusnav.sweep._store import load_results
 
@@ -209,12 +208,13 @@ def reproduce(
                 )
                 if pics:
                     manifest.write_text(json.dumps(pics, indent=1, default=_plain) + "\n")
-    header = {
+    header: dict[str, Any] = {
         "command": command or f"focusnav reproduce --hours {hours:g} --out {out}",
         "date": started.strftime("%Y-%m-%d %H:%M UTC"),
         "episode_s": f"{episode_s:g} s",
-        "wall_time_s": time.perf_counter() - t0 if not report_only else None,
     }
+    if not (report_only or pictures_only):
+        header["wall_time_s"] = time.perf_counter() - t0
     if overrides:
         header["overrides"] = " ".join(f"{k}={v}" for k, v in sorted(overrides.items()))
     commit = _commit()
@@ -224,8 +224,6 @@ def reproduce(
         header["workers"] = workers
     elif scheduler is not None:
         header["workers"] = f"cluster at {scheduler}"
-    if report_only or pictures_only:
-        header.pop("wall_time_s")
     path = write_report(outp, header=header, pictures=pics)
     main = df[df["label"].isin({s.label for s in plan(hours, episode_s=episode_s)})]
     verdicts = evaluate(main)
@@ -268,8 +266,6 @@ def _make_pictures(
     A request already in ``made`` (the manifest of an earlier call) whose PNG is on disk
     is taken from there, not replayed again. ``progress``: a bar on stderr over the replays.
     """
-    from tqdm.auto import tqdm
-
     from focusnav.sweep._experiments import EXPERIMENTS
     from focusnav.sweep._replay import replay_strip
 
@@ -279,32 +275,23 @@ def _make_pictures(
         return []
     (out / "pictures").mkdir(exist_ok=True)
     done = {_picture_id(p): p for p in made if p.get("png") and (out / str(p["png"])).is_file()}
-    reused: dict[int, dict[str, Any]] = {}
+    pics: list[dict[str, Any] | None] = [None] * len(reqs)
     jobs = []
     for i, r in enumerate(reqs):
-        if _picture_id(r) in done:
-            reused[i] = dict(done[_picture_id(r)])
+        ident = _picture_id(r)
+        if ident in done:
+            pics[i] = dict(done[ident])
             continue
         # a missed dropoff is replayed to the start of its approach
         kind = "dropoff_approach" if r["kind"] == "missed_dropoff" else r["kind"]
         params = r.get("params") or {}
-        tag = f"-{zlib.crc32(json.dumps(params, sort_keys=True, default=str).encode()):08x}"
-        rel = (
-            f"pictures/{r['label']}-seed{r['seed']}{tag if params else ''}"
-            f"-{r['kind'] or 'typical'}-{float(r['t']):.2f}s.png"
-        )
+        tag = f"-{zlib.crc32(ident[-1].encode()):08x}" if params else ""
+        name = f"{r['label']}-seed{r['seed']}{tag}-{r['kind'] or 'typical'}-{float(r['t']):.2f}s"
+        rel = f"pictures/{name}.png"
         kwargs: dict[str, Any] = {"kind": kind, "cycles": 3}
         jobs.append((i, r, rel, (r["scenario"], r["seed"], params, r["t"], str(out / rel)), kwargs))
     results: list[Any] = []
-    bar = tqdm(
-        total=len(jobs),
-        desc="pictures",
-        unit="replay",
-        disable=not progress or not jobs,
-        file=sys.stderr,
-        dynamic_ncols=True,
-    )
-    with bar:
+    with progress_bar(len(jobs), desc="pictures", unit="replay", enabled=progress) as bar:
         if client is None:
             for *_, args, kwargs in jobs:
                 try:
@@ -320,10 +307,9 @@ def _make_pictures(
                 except Exception as exc:
                     results.append(exc)
                 bar.update(1)
-    made_now: dict[int, dict[str, Any]] = {}
     for (i, r, rel, _, _), res in zip(jobs, results, strict=True):
         if isinstance(res, BaseException):
-            made_now[i] = {**r, "png": None, "error": f"{type(res).__name__}: {res}"}
+            pics[i] = {**r, "png": None, "error": f"{type(res).__name__}: {res}"}
         else:
-            made_now[i] = {**r, **res, "png": rel}
-    return [reused[i] if i in reused else made_now[i] for i in range(len(reqs))]
+            pics[i] = {**r, **res, "png": rel}
+    return [p for p in pics if p is not None]

@@ -196,6 +196,20 @@ def cluster(workers: int | None = None, scheduler: str | None = None) -> Iterato
         yield client
 
 
+def progress_bar(total: int, *, desc: str, unit: str, enabled: bool) -> Any:
+    """The sweeps' tqdm bar on stderr (none when not ``enabled`` or nothing to do)."""
+    from tqdm.auto import tqdm
+
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit=unit,
+        disable=not enabled or not total,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+
+
 def _result(client: Any, fut: Any, *, poll_s: float = 5.0, grace_s: float = 120.0) -> Any:
     """``fut.result()``, but raise instead of waiting forever once the cluster has had no
     worker for ``grace_s`` seconds (every nanny gave up restarting its worker)."""
@@ -293,17 +307,8 @@ def run_sweep(
     todo = [(ep, label) for ep, label in todo if ep.key not in done]
     skipped = total - len(todo)
 
-    from tqdm.auto import tqdm
-
     counts = {"ok": 0, "failed": 0}
-    bar = tqdm(
-        total=len(todo),
-        desc="episodes",
-        unit="ep",
-        disable=not progress or not todo,
-        file=sys.stderr,
-        dynamic_ncols=True,
-    )
+    bar = progress_bar(len(todo), desc="episodes", unit="ep", enabled=progress)
 
     def _handle(record: Mapping[str, Any]) -> None:
         store.write(record)
