@@ -1,0 +1,45 @@
+"""benchmarks/bench_render_phases.py splits a render into phases without double counting."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "bench_render_phases.py"
+
+
+@pytest.fixture(scope="module")
+def bench():
+    spec = importlib.util.spec_from_file_location("bench_render_phases", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["bench_render_phases"] = mod
+    spec.loader.exec_module(mod)
+    yield mod
+    sys.modules.pop("bench_render_phases", None)
+
+
+@pytest.mark.parametrize("uniform", [False, True])
+def test_phases_are_positive_and_fit_inside_the_render(bench, uniform):
+    import focusnav.sim.render._renderer as renderer_module
+
+    before = renderer_module.pack_scene
+    out = bench.phases(frames=1, uniform_textures=uniform)
+    # the texture swap is undone: later renders in this process are the real ones
+    assert renderer_module.pack_scene is before
+    named = [out[k] for k in ("cast_ms", "cast_hidden_ms", "defocus_ms", "sensor_ms")]
+    assert all(v > 0 for v in named), out
+    # the phases are disjoint calls inside render(): together no more than the whole
+    assert out["other_ms"] >= -0.01 * out["total_ms"], out
+    assert 0 < out["filter_ms"] < out["defocus_ms"], out
+    assert out["uniform_textures"] is uniform
+
+
+def test_bad_frames_is_refused(bench, capsys):
+    with pytest.raises(SystemExit) as exc:
+        bench.main(["--frames", "0"])
+    assert exc.value.code == 2
+    assert "--frames: expected a positive integer, got 0" in capsys.readouterr().err
