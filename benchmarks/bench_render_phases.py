@@ -16,9 +16,10 @@ Usage::
 
     python benchmarks/bench_render_phases.py [--frames N] [--uniform-textures] [--out FILE.json]
 
-``--uniform-textures`` gives every surface the one constant texture of the atlas, so
-``cast_ms`` shrinks to the cost of intersecting and shading without texture fetches (the
-images change; for finding the cost, not for comparing pictures). cProfile adds a little
+``--uniform-textures`` gives every surface the textureless ``paint`` texture (albedo,
+contrast and scale kept), so ``cast_ms`` shrinks to the cost of intersecting and shading
+without texel fetches (the images change; for finding the cost, not for comparing
+pictures). cProfile adds a little
 overhead per Python call; the phases are C and OpenCV calls of milliseconds each, so the
 split is close to the unprofiled one (``total_ms`` against ``focusnav bench``'s
 ``render_wall_ms``). Times are wall times: run it on a quiet machine.
@@ -33,18 +34,17 @@ import json
 import os
 import pstats
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 
-import focusnav.sim.render._renderer as _renderer_module
 from focusnav.rig import Rig
-from focusnav.sim.render import _camera
+from focusnav.sim.primitives import Scene
 from focusnav.sim.render._bench import bench_scene
 from focusnav.sim.render._renderer import Renderer
-from focusnav.sim.textures import atlas
 
 #: phase name -> (file suffix, function name) of the function whose cumulative time it is
 PHASES = {
@@ -55,41 +55,32 @@ PHASES = {
 }
 
 
-def _cumulative(stats: pstats.Stats, suffix: str, name: str) -> float:
-    total = 0.0
-    for (file, _line, func), row in stats.stats.items():  # type: ignore[attr-defined]
-        if func == name and file.endswith(suffix):
-            total += row[3]
-    return total
+def _cumulative(stats: pstats.Stats, match: Callable[[str, str], bool]) -> float:
+    """Cumulative seconds of the functions whose ``(file, name)`` ``match``."""
+    items = stats.stats.items()  # type: ignore[attr-defined]
+    return float(sum(row[3] for (file, _line, func), row in items if match(file, func)))
 
 
-def _filter2d(stats: pstats.Stats) -> float:
-    total = 0.0
-    for (_file, _line, func), row in stats.stats.items():  # type: ignore[attr-defined]
-        if "filter2D" in func:
-            total += row[3]
-    return total
+def _named(suffix: str, name: str) -> Callable[[str, str], bool]:
+    return lambda file, func: func == name and file.endswith(suffix)
+
+
+def _textureless(scene: Scene) -> Scene:
+    """``scene`` with every surface's texture replaced by the textureless ``paint``."""
+    prims = tuple(
+        dataclasses.replace(p, material=dataclasses.replace(p.material, texture="paint"))
+        for p in scene.primitives
+    )
+    return dataclasses.replace(scene, primitives=prims)
 
 
 def phases(frames: int = 5, uniform_textures: bool = False) -> dict[str, Any]:
     """Per-frame milliseconds of each render phase (see the module docstring)."""
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
-    real_pack = _camera.pack_scene
     try:
         renderer = Renderer(Rig(), threads=1)
-        scene = bench_scene()
-        if uniform_textures:
-            at = atlas()
-            const = int(np.argmin(at.n_levels))
-            if int(at.n_levels[const]) != 1:
-                raise SystemExit("--uniform-textures: the atlas has no constant texture")
-
-            def pack(s: Any) -> Any:
-                p = real_pack(s)
-                return dataclasses.replace(p, prim_tex=np.full_like(p.prim_tex, const))
-
-            _renderer_module.pack_scene = pack  # type: ignore[assignment]
+        scene = _textureless(bench_scene()) if uniform_textures else bench_scene()
 
         def one() -> None:
             renderer.render(scene, (0, 0, 0), rng=np.random.default_rng(0))
@@ -104,16 +95,16 @@ def phases(frames: int = 5, uniform_textures: bool = False) -> dict[str, Any]:
         wall = (time.perf_counter() - t0) / frames * 1e3
     finally:
         cv2.setNumThreads(threads)
-        _renderer_module.pack_scene = real_pack  # type: ignore[assignment]
     stats = pstats.Stats(prof)
     out: dict[str, Any] = {"frames": frames, "uniform_textures": uniform_textures}
-    total = _cumulative(stats, "_renderer.py", "render") / frames * 1e3
+    total = _cumulative(stats, _named("_renderer.py", "render")) / frames * 1e3
     named = 0.0
     for key, (suffix, name) in PHASES.items():
-        ms = _cumulative(stats, suffix, name) / frames * 1e3
+        ms = _cumulative(stats, _named(suffix, name)) / frames * 1e3
         out[key] = round(ms, 2)
         named += ms
-    out["filter_ms"] = round(_filter2d(stats) / frames * 1e3, 2)
+    filter_s = _cumulative(stats, lambda _file, func: "filter2D" in func)
+    out["filter_ms"] = round(filter_s / frames * 1e3, 2)
     out["other_ms"] = round(total - named, 2)
     out["total_ms"] = round(total, 2)
     out["wall_ms_profiled"] = round(wall, 2)

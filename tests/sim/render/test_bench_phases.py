@@ -24,12 +24,7 @@ def bench():
 
 @pytest.mark.parametrize("uniform", [False, True])
 def test_phases_are_positive_and_fit_inside_the_render(bench, uniform):
-    import focusnav.sim.render._renderer as renderer_module
-
-    before = renderer_module.pack_scene
     out = bench.phases(frames=1, uniform_textures=uniform)
-    # the texture swap is undone: later renders in this process are the real ones
-    assert renderer_module.pack_scene is before
     named = [out[k] for k in ("cast_ms", "cast_hidden_ms", "defocus_ms", "sensor_ms")]
     assert all(v > 0 for v in named), out
     # the phases are disjoint calls inside render(): together no more than the whole
@@ -43,3 +38,15 @@ def test_bad_frames_is_refused(bench, capsys):
         bench.main(["--frames", "0"])
     assert exc.value.code == 2
     assert "--frames: expected a positive integer, got 0" in capsys.readouterr().err
+
+
+def test_uniform_textures_keeps_the_scene_but_its_textures(bench):
+    from focusnav.sim.render._bench import bench_scene
+
+    scene = bench_scene()
+    flat = bench._textureless(scene)
+    assert {p.material.texture for p in flat.primitives} == {"paint"}
+    assert len({p.material.texture for p in scene.primitives}) > 1
+    for a, b in zip(scene.primitives, flat.primitives, strict=True):
+        assert (a.material.albedo, a.material.contrast) == (b.material.albedo, b.material.contrast)
+        assert (type(a), a.z0, a.z1) == (type(b), b.z0, b.z1)
