@@ -267,6 +267,7 @@ def test_sensitivity_sections(tmp_path: Path) -> None:
         ep = Episode("empty-floor", 0, 0.25, params, fn=fn)
         store.write(record_for(ep, label=SENSITIVITY_LABEL, status="ok", metrics=m))
     d = {"simulated_time_s": 180.0, "falls": 1, "false_dropoff_stops": 0, "dropoff_approaches": 2,
+         "distance_m": 12.5, "time_stuck_s": 45.0,
          "dropoff_detections": 1, "dropoff_approach_angles_deg": [5.0, 20.0],
          "dropoff_approach_detected": [True, False]}  # fmt: skip
     for params in ((("rig.f_number", 5.6), ("rig.width_px", 320)), (("rig.width_px", 320),)):
@@ -285,7 +286,7 @@ def test_sensitivity_sections(tmp_path: Path) -> None:
     assert "Rows where both give a label: 10; they differ in 0." in text
     assert "equals the rig calculator's in 2 of 3 cases" in text
     # the fixed override (width 320) is not taken for the varied parameter
-    assert "| rig.f_number | 5.6 | 1 | 0.05 | 1/2 | 50% (1%-99%) | 1 | 0 |" in text
+    assert "| rig.f_number | 5.6 | 1 | 0.05 | 1/2 | 50% (1%-99%) | 1 | 0 | 12.5 | 25% |" in text
     assert "| (paper's rig) |  | 1 | 0.05 | 1/2 |" in text
     assert "| paint | 0 | 0 | 0.00 | avoid 3 | ok 100 |" in text
     assert (tmp_path / "sensitivity_floor.png").stat().st_size > 1000

@@ -398,8 +398,16 @@ def _sensitivity_dropoff(df: pd.DataFrame) -> list[str]:
         return []
     ok = sub[sub["status"] == "ok"]
     lines = ["### Dropoff detection by rig parameter (closed loop)", ""]
+    lines += [
+        "Each row: the paper's rig with one parameter changed, on `outdoor-arcade`. A rig "
+        "that reads bare floor as a dropoff or UNKNOWN stops or turns at once and may never "
+        'reach a step: `distance` and `stuck` show where "no approaches" means it hardly '
+        "moved.",
+        "",
+    ]
     lines += ["| parameter | value | episodes | hours | detected / approaches | rate (95% CI) "
-              "| falls | false stops |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+              "| falls | false stops | distance (m) | stuck |",
+              "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     groups: dict[tuple[str, str], list[Any]] = {}
     all_params = [json.loads(p) for p in ok["params_json"]]
     # keys set to the same value in every episode are fixed overrides, not the variable
@@ -414,10 +422,17 @@ def _sensitivity_dropoff(df: pd.DataFrame) -> list[str]:
         k, n = _approaches(g)
         lo, hi = clopper_pearson(k, n) if n else (math.nan, math.nan)
         rate = f"{k / n:.0%} ({lo:.0%}-{hi:.0%})" if n else "no approaches"
+        sim_s = float(g["simulated_time_s"].sum())
+        dist = f"{float(g['distance_m'].fillna(0).sum()):.1f}" if "distance_m" in g else "-"
+        stuck = (
+            f"{float(g['time_stuck_s'].fillna(0).sum()) / sim_s:.0%}"
+            if "time_stuck_s" in g and sim_s > 0
+            else "-"
+        )
         lines.append(
-            f"| {name} | {value} | {len(g)} | {g['simulated_time_s'].sum() / 3600:.2f} | "
+            f"| {name} | {value} | {len(g)} | {sim_s / 3600:.2f} | "
             f"{k}/{n} | {rate} | {int(g['falls'].fillna(0).sum())} | "
-            f"{int(g['false_dropoff_stops'].fillna(0).sum())} |"
+            f"{int(g['false_dropoff_stops'].fillna(0).sum())} | {dist} | {stuck} |"
         )
     return [*lines, ""]
 
