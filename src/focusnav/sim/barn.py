@@ -456,7 +456,23 @@ def run_world(
     return out
 
 
-def _summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+def summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The overall rates of several worlds' results.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Per-world results as :func:`run_world` returns them (the ``result`` of each
+        ``worlds/world_<i>.json`` that ``focusnav barn --out`` writes), e.g. from several
+        runs over disjoint world ranges.
+
+    Returns
+    -------
+    dict
+        ``n_worlds``, ``success_rate``, ``collision_rate``, ``timeout_rate``,
+        ``fall_rate``, ``mean_score``, ``mean_score_normalised``, ``mean_time_s`` (all
+        0.0 for no rows).
+    """
     n = len(rows)
 
     def rate(key: str) -> float:
@@ -500,9 +516,6 @@ def run_barn(
         rows.append(run_world(load_world(dataset, i), sensor=sensor, seed=seed + i, **options))
         if progress is not None:
             progress(i)
-    out = _summary(rows)
+    out = summary(rows)
     out.update({"sensor": sensor, "seed": int(seed), "worlds": rows})
     return out
-
-
-summary = _summary
