@@ -49,8 +49,8 @@ def register(subparsers: Any) -> None:
         help="seeds per rig in the dropoff sensitivity sweep (default 2; 0 skips it)",
     )  # fmt: skip
     p.add_argument(
-        "--dropoff-episode", type=float, default=180.0, metavar="SECONDS",
-        help="episode length of the dropoff sensitivity sweep (default 180)",
+        "--dropoff-episode", type=float, default=300.0, metavar="SECONDS",
+        help="episode length of the dropoff sensitivity sweep (default 300)",
     )  # fmt: skip
     p.add_argument(
         "--pictures", type=int, default=1, metavar="N",

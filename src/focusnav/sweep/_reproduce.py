@@ -48,7 +48,7 @@ DROPOFF_VALUES: dict[str, tuple[float, ...]] = {
 def sensitivity_plan(
     *,
     dropoff_seeds: int = 2,
-    dropoff_episode_s: float = 180.0,
+    dropoff_episode_s: float = 300.0,
     overrides: Mapping[str, ParamValue] | None = None,
 ) -> list[SweepSpec]:
     """The sensitivity sweeps.
@@ -122,7 +122,7 @@ def reproduce(
     episode_s: float = 600.0,
     sensitivity: bool = True,
     dropoff_seeds: int = 2,
-    dropoff_episode_s: float = 180.0,
+    dropoff_episode_s: float = 300.0,
     pictures: int = 1,
     fn: str = DEFAULT_EPISODE_FN,
     progress: bool = True,
