@@ -244,3 +244,23 @@ def test_cli_barn_out_saves_each_world_and_resumes(
     cap = capsys.readouterr()
     assert "already finished" not in cap.err
     assert json.loads(cap.out)["worlds"][0]["distance_m"] > 0
+
+
+def test_summary_merges_results_of_separate_runs() -> None:
+    def row(status: str, score: float, t: float) -> dict[str, object]:
+        return {"status": status, "score": score, "score_normalised": 2 * score, "time_s": t}
+
+    half_a = [row("success", 0.2, 40.0), row("collision", 0.0, 10.0)]
+    half_b = [row("success", 0.1, 60.0), row("timeout", 0.0, 650.0)]
+    s = barn.summary(half_a + half_b)
+    assert s["n_worlds"] == 4
+    assert (s["success_rate"], s["collision_rate"], s["timeout_rate"], s["fall_rate"]) == (
+        0.5,
+        0.25,
+        0.25,
+        0.0,
+    )
+    assert s["mean_score"] == pytest.approx(0.075)
+    assert s["mean_score_normalised"] == pytest.approx(0.15)
+    assert s["mean_time_s"] == pytest.approx(190.0)
+    assert barn.summary([])["n_worlds"] == 0
