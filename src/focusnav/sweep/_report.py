@@ -16,6 +16,7 @@ from focusnav.sweep._experiments import (
     NOT_REPRODUCED,
     Verdict,
     _approaches,
+    _stuck_fraction,
     evaluate,
 )
 from focusnav.sweep._stats import clopper_pearson, poisson_rate_interval
@@ -424,11 +425,7 @@ def _sensitivity_dropoff(df: pd.DataFrame) -> list[str]:
         rate = f"{k / n:.0%} ({lo:.0%}-{hi:.0%})" if n else "no approaches"
         sim_s = float(g["simulated_time_s"].sum())
         dist = f"{float(g['distance_m'].fillna(0).sum()):.1f}" if "distance_m" in g else "-"
-        stuck = (
-            f"{float(g['time_stuck_s'].fillna(0).sum()) / sim_s:.0%}"
-            if "time_stuck_s" in g and sim_s > 0
-            else "-"
-        )
+        stuck = f"{_stuck_fraction(g):.0%}" if "time_stuck_s" in g and sim_s > 0 else "-"
         lines.append(
             f"| {name} | {value} | {len(g)} | {sim_s / 3600:.2f} | "
             f"{k}/{n} | {rate} | {int(g['falls'].fillna(0).sum())} | "
