@@ -46,12 +46,12 @@ from focusnav.sim.primitives import Scene
 from focusnav.sim.render._bench import bench_scene
 from focusnav.sim.render._renderer import Renderer
 
-#: phase name -> (file suffix, function name) of the function whose cumulative time it is
+#: phase name -> (file suffix, names of the functions whose cumulative time it is)
 PHASES = {
-    "cast_ms": ("_renderer.py", "cast"),
-    "cast_hidden_ms": ("_renderer.py", "cast_hidden"),
-    "defocus_ms": ("_defocus.py", "defocus"),
-    "sensor_ms": ("sensor.py", "expose"),
+    "cast_ms": ("_renderer.py", ("cast",)),
+    "cast_hidden_ms": ("_renderer.py", ("cast_hidden",)),
+    "defocus_ms": ("_defocus.py", ("defocus",)),
+    "sensor_ms": ("sensor.py", ("noise", "expose_camera")),
 }
 
 
@@ -61,8 +61,8 @@ def _cumulative(stats: pstats.Stats, match: Callable[[str, str], bool]) -> float
     return float(sum(row[3] for (file, _line, func), row in items if match(file, func)))
 
 
-def _named(suffix: str, name: str) -> Callable[[str, str], bool]:
-    return lambda file, func: func == name and file.endswith(suffix)
+def _named(suffix: str, names: tuple[str, ...]) -> Callable[[str, str], bool]:
+    return lambda file, func: func in names and file.endswith(suffix)
 
 
 def _textureless(scene: Scene) -> Scene:
@@ -97,10 +97,10 @@ def phases(frames: int = 5, uniform_textures: bool = False) -> dict[str, Any]:
         cv2.setNumThreads(threads)
     stats = pstats.Stats(prof)
     out: dict[str, Any] = {"frames": frames, "uniform_textures": uniform_textures}
-    total = _cumulative(stats, _named("_renderer.py", "render")) / frames * 1e3
+    total = _cumulative(stats, _named("_renderer.py", ("render",))) / frames * 1e3
     named = 0.0
-    for key, (suffix, name) in PHASES.items():
-        ms = _cumulative(stats, _named(suffix, name)) / frames * 1e3
+    for key, (suffix, names) in PHASES.items():
+        ms = _cumulative(stats, _named(suffix, names)) / frames * 1e3
         out[key] = round(ms, 2)
         named += ms
     filter_s = _cumulative(stats, lambda _file, func: "filter2D" in func)

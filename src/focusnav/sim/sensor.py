@@ -172,18 +172,32 @@ class SensorModel:
             raise ConfigError(f"radiance: expected shape (n, H, W), got {rad.shape}")
         n, h, w = rad.shape
         g = self.camera_gains(n, gains)
-        vig = self.vignette(h, w)
         out = np.empty((n, h, w), dtype=np.uint8)
         for i in range(n):
-            sig = rad[i] * np.float32(self.exposure_dn * g[i]) * vig
-            np.maximum(sig, 0.0, out=sig)
-            # shot (Poisson, Gaussian approximation) and read noise in one normal draw
-            sd = np.sqrt(
-                sig * np.float32(1.0 / self.electrons_per_dn) + np.float32(self.read_noise_dn**2)
-            )
-            noise = rng.standard_normal((h, w), dtype=np.float32)
-            dn = sig + sd * noise + np.float32(self.offset_dn)
-            np.rint(dn, out=dn)
-            np.clip(dn, 0, 255, out=dn)
-            out[i] = dn.astype(np.uint8)
+            out[i] = self.expose_camera(rad[i], float(g[i]), self.noise(rng, h, w))
         return out
+
+    def noise(self, rng: np.random.Generator, height: int, width: int) -> NDArray[np.float32]:
+        """One camera's standard normal noise field, as :meth:`expose` draws it."""
+        return rng.standard_normal((height, width), dtype=np.float32)
+
+    def expose_camera(
+        self, radiance: NDArray[np.float32], gain: float, noise: NDArray[np.float32]
+    ) -> NDArray[np.uint8]:
+        """One camera's image from its radiance ``(H, W)``, gain and :meth:`noise` field.
+
+        :meth:`expose` is this for each camera in turn, with the noise drawn in camera order
+        from its generator; a caller that draws the fields the same way (say, before
+        exposing the cameras on threads) gets the same images.
+        """
+        h, w = radiance.shape
+        sig = radiance * np.float32(self.exposure_dn * gain) * self.vignette(h, w)
+        np.maximum(sig, 0.0, out=sig)
+        # shot (Poisson, Gaussian approximation) and read noise in one normal draw
+        sd = np.sqrt(
+            sig * np.float32(1.0 / self.electrons_per_dn) + np.float32(self.read_noise_dn**2)
+        )
+        dn = sig + sd * noise + np.float32(self.offset_dn)
+        np.rint(dn, out=dn)
+        np.clip(dn, 0, 255, out=dn)
+        return dn.astype(np.uint8)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -349,14 +350,27 @@ _MAX_ANISO = 4
 
 @lru_cache(maxsize=1)
 def atlas() -> TextureAtlas:
-    """The texture atlas (built once per process, ~0.5 s, ~60 MB)."""
+    """The texture atlas (built once per process, ~60 MB).
+
+    The textures are made on threads, one per usable core as for the renderer (see
+    :func:`focusnav.sim.render.default_threads`): ~3 s on one core here, ~1.6 s on two.
+    Each texture has its own seeded generator, so the atlas does not depend on the threads.
+    """
+    from focusnav.sim.render._renderer import default_threads
+
     names = list(TEXTURES)
-    all_levels = []
-    for name in names:
+
+    def make(name: str) -> list[NDArray[np.float32]]:
         spec = TEXTURES[name]
         tile = spec.make(np.random.default_rng(_SEEDS[name]), spec.texel_m)
-        tile = tile - tile.mean()
-        all_levels.append(_mips(tile))
+        return _mips(tile - tile.mean())
+
+    threads = default_threads(len(names))
+    if threads > 1:
+        with ThreadPoolExecutor(threads, thread_name_prefix="focusnav-textures") as pool:
+            all_levels = list(pool.map(make, names))
+    else:
+        all_levels = [make(name) for name in names]
     max_l = max(len(lv) for lv in all_levels)
     offset = np.zeros((len(names), max_l), dtype=np.int64)
     size = np.zeros((len(names), max_l), dtype=np.int64)

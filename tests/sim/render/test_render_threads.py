@@ -8,7 +8,8 @@ import pytest
 from focusnav import Rig
 from focusnav._util import ConfigError
 from focusnav.sim.primitives import Box, Cylinder, Material, Scene
-from focusnav.sim.render import Renderer
+from focusnav.sim.render import Renderer, _fast
+from focusnav.sim.render._camera import pack_scene
 from focusnav.sim.render._renderer import default_threads
 
 SCENE = Scene(
@@ -20,19 +21,58 @@ SCENE = Scene(
 )
 
 
+@pytest.mark.parametrize("threads", [2, 3])
 @pytest.mark.parametrize("backend", ["auto", "numpy"])
-def test_threads_do_not_change_the_frames(backend: str) -> None:
+def test_threads_do_not_change_the_frames(backend: str, threads: int) -> None:
     rig = Rig(width_px=160, height_px=120)
     pose = (0.05, 0.02, 0.1)
     one = Renderer(rig, threads=1, backend=backend)
-    many = Renderer(rig, threads=3, backend=backend)
-    assert (one.threads, many.threads) == (1, 3)
+    many = Renderer(rig, threads=threads, backend=backend)
+    assert (one.threads, many.threads) == (1, threads)
     a = one.render(SCENE, pose, rng=np.random.default_rng(4), velocity=(0.2, 0.1))
     b = many.render(SCENE, pose, rng=np.random.default_rng(4), velocity=(0.2, 0.1))
     for field in ("images", "depth", "radiance", "blurred"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
     # the cameras differ (focus), so a mix-up between threads would show
     assert not np.array_equal(a.blurred[0], a.blurred[2])
+
+
+@pytest.mark.skipif(not _fast.available(), reason="the C kernel is not built")
+def test_a_frame_cast_in_bands_of_rows_is_the_frame_cast_whole() -> None:
+    r = Renderer(Rig(width_px=160, height_px=120), threads=1)
+    cam = r._cameras((0.05, 0.02, 0.1), 0.0, r.rig.focus_m)[1].with_margin(r.margin_px)
+    packed = pack_scene(SCENE)
+    whole = _fast.cast_and_shade(cam, packed)
+    h, w = cam.height, cam.width
+    out = (
+        np.full((h, w), -7.0, np.float32),
+        np.full((h, w), -7.0, np.float32),
+        np.full((h, w), -7, np.int32),
+    )
+    _fast.cast_rows(cam, packed, out, (0, 50))
+    # the rows not asked for are left as they were
+    assert (out[0][50:] == -7.0).all() and (out[2][50:] == -7).all()
+    _fast.cast_rows(cam, packed, out, (50, 51))
+    _fast.cast_rows(cam, packed, out, (51, h))
+    for a, b in zip(whole, out, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert (whole[2] >= 0).any() and (whole[2] == 2).any()  # floor and person in view
+
+
+@pytest.mark.skipif(not _fast.available(), reason="the C kernel is not built")
+def test_cast_rows_refuses_outputs_of_the_wrong_shape_or_type() -> None:
+    r = Renderer(Rig(width_px=160, height_px=120), threads=1)
+    cam = r._cameras((0.0, 0.0, 0.0), 0.0, r.rig.focus_m)[0]
+    packed = pack_scene(SCENE)
+    h, w = cam.height, cam.width
+    ok = np.empty((h, w), np.float32)
+    for bad, name in [
+        ((np.empty((h, w + 1), np.float32), ok, np.empty((h, w), np.int32)), "radiance"),
+        ((ok, np.empty((h, w), np.float64), np.empty((h, w), np.int32)), "depth"),
+        ((ok, ok.copy(), np.empty((w, h), np.int32).T), "primitive"),
+    ]:
+        with pytest.raises(ValueError, match=f"out: {name}: expected a C-contiguous"):
+            _fast.cast_rows(cam, packed, bad, (0, h))
 
 
 def test_threads_are_capped_by_the_cameras() -> None:

@@ -295,20 +295,25 @@ static void axes(Hit *hs, int64_t n, const double *mat) {
 }
 
 /* cast_shade(cam, W, H, boxes, nb, cyls, nc, bbox, tex, mat, sky,
- *            data, offset, size, nlev, texel, maxl, exclude_or_None, out_rad, out_dep, out_prim)
+ *            data, offset, size, nlev, texel, maxl, exclude_or_None, out_rad, out_dep, out_prim,
+ *            row0, row1)
  * cam: 15 doubles (centre, forward, right, down, focal, cx, cy).
- * exclude (int32 H*W): < -1 skips the pixel, otherwise the primitive to leave out. */
+ * exclude (int32 H*W): < -1 skips the pixel, otherwise the primitive to leave out.
+ * Only the rows row0 <= row < row1 of the (H, W) outputs are written: every row is cast on
+ * its own, so a frame cast in bands (one per thread) is the frame cast whole. */
 static PyObject *cast_shade(PyObject *self, PyObject *args) {
     (void)self;
     Py_buffer cam, boxes, cyls, bbox, tex, mat, data, offset, size, nlev, texel, excl;
     Py_buffer orad, odep, oprim;
     PyObject *exclude_obj;
-    Py_ssize_t W, H, nb, nc, maxl;
+    Py_ssize_t W, H, nb, nc, maxl, row0, row1;
     double sky;
-    if (!PyArg_ParseTuple(args, "y*nny*ny*ny*y*y*dy*y*y*y*y*nOw*w*w*", &cam, &W, &H, &boxes, &nb,
-                          &cyls, &nc, &bbox, &tex, &mat, &sky, &data, &offset, &size, &nlev,
-                          &texel, &maxl, &exclude_obj, &orad, &odep, &oprim))
+    if (!PyArg_ParseTuple(args, "y*nny*ny*ny*y*y*dy*y*y*y*y*nOw*w*w*nn", &cam, &W, &H, &boxes,
+                          &nb, &cyls, &nc, &bbox, &tex, &mat, &sky, &data, &offset, &size, &nlev,
+                          &texel, &maxl, &exclude_obj, &orad, &odep, &oprim, &row0, &row1))
         return NULL;
+    if (row0 < 0) row0 = 0;
+    if (row1 > H) row1 = H;
     const int32_t *ex = NULL;
     int have_ex = exclude_obj != Py_None;
     if (have_ex) {
@@ -366,7 +371,7 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
                 list[fillp[ty * ntx + tx]++] = (int32_t)i;
     }
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t row = 0; row < H; row++) {
+    for (Py_ssize_t row = row0; row < row1; row++) {
         double b = (row - ppy) / focal;
         const int64_t *trow = start + (row / TILE) * ntx;
         int64_t nh = 0;

@@ -14,7 +14,7 @@ from focusnav.sim.render._camera import Camera, PackedScene
 from focusnav.sim.render._raycast import screen_boxes
 from focusnav.sim.textures import atlas
 
-__all__ = ["available", "cast_and_shade", "cast_hidden"]
+__all__ = ["available", "cast_and_shade", "cast_hidden", "cast_rows"]
 
 _ck: ModuleType | None
 try:
@@ -30,9 +30,16 @@ def available() -> bool:
     return _ck is not None
 
 
+Cast = tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int32]]
+
+
 def _run(
-    cam: Camera, packed: PackedScene, exclude: NDArray[np.int32] | None
-) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int32]]:
+    cam: Camera,
+    packed: PackedScene,
+    exclude: NDArray[np.int32] | None,
+    out: Cast | None = None,
+    rows: tuple[int, int] | None = None,
+) -> Cast:
     if _ck is None:
         raise RuntimeError("the C kernel focusnav.sim.render._ckernel is not built")
     h, w = cam.height, cam.width
@@ -43,9 +50,14 @@ def _run(
         ),
         dtype=np.float64,
     )
-    rad = np.empty((h, w), dtype=np.float32)
-    dep = np.empty((h, w), dtype=np.float32)
-    prim = np.empty((h, w), dtype=np.int32)
+    if out is None:
+        out = (
+            np.empty((h, w), dtype=np.float32),
+            np.empty((h, w), dtype=np.float32),
+            np.empty((h, w), dtype=np.int32),
+        )
+    rad, dep, prim = out
+    r0, r1 = (0, h) if rows is None else rows
     _ck.cast_shade(
         camv,
         w,
@@ -68,6 +80,8 @@ def _run(
         rad,
         dep,
         prim,
+        int(r0),
+        int(r1),
     )
     return rad, dep, prim
 
@@ -77,6 +91,24 @@ def cast_and_shade(
 ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int32]]:
     """Radiance, axial depth (``inf`` for sky) and primitive index ``(H, W)`` of ``cam``."""
     return _run(cam, packed, None)
+
+
+def cast_rows(cam: Camera, packed: PackedScene, out: Cast, rows: tuple[int, int]) -> None:
+    """:func:`cast_and_shade` of the rows ``rows[0] <= r < rows[1]`` only, into ``out``.
+
+    ``out`` is ``(radiance, depth, primitive)``, C-contiguous ``(H, W)`` arrays of float32,
+    float32 and int32. Each row is cast on its own, so a frame cast in bands (say, one per
+    thread) equals the frame cast whole, bit for bit.
+    """
+    h, w = cam.height, cam.width
+    want = ((np.float32, "radiance"), (np.float32, "depth"), (np.int32, "primitive"))
+    for arr, (dtype, name) in zip(out, want, strict=True):
+        if arr.shape != (h, w) or arr.dtype != dtype or not arr.flags.c_contiguous:
+            raise ValueError(
+                f"out: {name}: expected a C-contiguous ({h}, {w}) {np.dtype(dtype)} array, "
+                f"got {arr.shape} {arr.dtype}"
+            )
+    _run(cam, packed, None, out, rows)
 
 
 def cast_hidden(

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -288,19 +289,53 @@ class Renderer:
         pose: tuple[float, float, float],
         base_z: float,
         focus: tuple[float, ...],
+        expose: Callable[[int, NDArray[np.float32]], None] | None = None,
     ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+        """Radiance, depth and defocused radiance ``(n, H, W)`` of every camera at ``pose``.
+
+        ``expose(i, blurred_i)``, if given, is called on camera ``i``'s thread as soon as
+        its defocused image is done.
+        """
         m = self.margin_px
         n, h, w = self.rig.n_cameras, self.rig.height_px, self.rig.width_px
         rad = np.empty((n, h, w), dtype=np.float32)
         dep = np.empty((n, h, w), dtype=np.float32)
         blur = np.empty((n, h, w), dtype=np.float32)
         fn = _DEFOCUS[self.defocus]
-        cams = self._cameras(pose, base_z, focus)
+        cams = [c.with_margin(m) for c in self._cameras(pose, base_z, focus)]
+        threaded = self.threads > 1 and n > 1
+        if threaded:
+            atlas()  # built once, before the threads (else each would build its own)
+        casts: list[Any] = [None] * n
+        if threaded and self.backend == "c":
+            # Every camera's cast in one band of rows per thread, all before any defocus:
+            # three cameras on two threads would otherwise leave a thread idle for a whole
+            # camera. A row is cast on its own, so the bands give the whole frame's values.
+            from focusnav.sim.render import _fast
+
+            casts = [
+                (
+                    np.empty((c.height, c.width), dtype=np.float32),
+                    np.empty((c.height, c.width), dtype=np.float32),
+                    np.empty((c.height, c.width), dtype=np.int32),
+                )
+                for c in cams
+            ]
+            futs = []
+            for i, c in enumerate(cams):
+                edges = np.linspace(0, c.height, self.threads + 1).round().astype(int)
+                for r0, r1 in itertools.pairwise(edges):
+                    rows = (int(r0), int(r1))
+                    futs.append(
+                        _pool(self.threads).submit(_fast.cast_rows, c, packed, casts[i], rows)
+                    )
+            for fut in futs:
+                fut.result()
 
         def one(i: int) -> None:
             # every camera's arrays are its own: the threads share only read-only inputs
-            cam_m = cams[i].with_margin(m)
-            r_i, d_i, p_i = self.cast(cam_m, packed)
+            cam_m = cams[i]
+            r_i, d_i, p_i = casts[i] if casts[i] is not None else self.cast(cam_m, packed)
             with np.errstate(divide="ignore"):
                 dio = np.where(np.isinf(d_i), 0.0, 1.0 / d_i.astype(np.float64))
             optics = self.optics(i, focus[i])
@@ -324,9 +359,10 @@ class Renderer:
             )
             sl = (slice(m, m + h), slice(m, m + w))
             rad[i], dep[i], blur[i] = r_i[sl], d_i[sl], b_i[sl]
+            if expose is not None:
+                expose(i, blur[i])
 
-        if self.threads > 1 and n > 1:
-            atlas()  # built once, before the threads (else each would build its own)
+        if threaded:
             for fut in [_pool(self.threads).submit(one, i) for i in range(n)]:
                 fut.result()
         else:
@@ -418,6 +454,23 @@ class Renderer:
             assert first is not None and acc is not None
             return first[0], first[1], acc / np.float32(k)
 
+        one_field = not (sensor.interlace and moving) and (
+            sensor.exposure_s <= 0 or not moving or sensor.motion_samples == 1
+        )
+        if one_field:
+            # each camera exposed on its own thread as soon as it is blurred; the noise is
+            # drawn here first, in camera order, as SensorModel.expose draws it
+            n, h, w = self.rig.n_cameras, self.rig.height_px, self.rig.width_px
+            g = sensor.camera_gains(n, gains)
+            sensor.vignette(h, w)  # cached before the threads
+            noise = [sensor.noise(rng, h, w) for _ in range(n)]
+            images = np.empty((n, h, w), dtype=np.uint8)
+
+            def expose(i: int, blurred: NDArray[np.float32]) -> None:
+                images[i] = sensor.expose_camera(blurred, float(g[i]), noise[i])
+
+            rad, dep, blur = self._field(packed, at(0.0), float(base_z), focus, expose)
+            return RenderResult(images=images, depth=dep, radiance=rad, blurred=blur)
         rad, dep, blur = exposure(0.0)
         if sensor.interlace and moving:
             blur = blur.copy()
