@@ -79,7 +79,7 @@ def phases(frames: int = 5, uniform_textures: bool = False) -> dict[str, Any]:
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
-        renderer = Renderer(Rig(), threads=1)
+        renderer = Renderer(Rig(), threads=1, reuse_static=False)
         scene = _textureless(bench_scene()) if uniform_textures else bench_scene()
 
         def one() -> None:

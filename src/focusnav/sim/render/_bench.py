@@ -69,13 +69,18 @@ def _step_ms(scenario: str, quick: bool) -> tuple[float, int]:
     the metrics: the CPU time of a long run minus that of a short one, over the extra
     cycles (so the fixed set-up cost cancels). Returns ``(ms, cycles)``.
     """
-    from focusnav.sim.run import simulate
+    from focusnav.sim.run import _build_renderer, simulate
+    from focusnav.sim.scenarios import load_scenario
 
     short_s, long_s = (1.0, 3.0) if quick else (2.0, 8.0)
     runs = []
+    sc = load_scenario(scenario)
     for dur in (short_s, long_s):
+        # every cycle rendered afresh, also while the robot is still standing at the start
+        renderer = _build_renderer(sc)
+        renderer.reuse_static = False
         t0 = time.process_time()
-        res = simulate(scenario, duration_s=dur, seed=0, snapshots=0, movie_frames=0)
+        res = simulate(sc, duration_s=dur, seed=0, snapshots=0, movie_frames=0, renderer=renderer)
         runs.append((time.process_time() - t0, int(res.metrics["frames"])))
     (c0, f0), (c1, f1) = runs
     return (c1 - c0) / (f1 - f0) * 1e3, f1 - f0
@@ -112,9 +117,10 @@ def render_bench(quick: bool = False) -> dict[str, Any]:
     try:
         rig = Rig()
         scene = bench_scene()
-        fast = Renderer(rig, threads=1)
-        slow = Renderer(rig, defocus="reference_layered", threads=1)
-        threaded = Renderer(rig)  # one thread per camera, up to the cores
+        # every repeat renders the same view: reuse_static would time only the noise
+        fast = Renderer(rig, threads=1, reuse_static=False)
+        slow = Renderer(rig, defocus="reference_layered", threads=1, reuse_static=False)
+        threaded = Renderer(rig, reuse_static=False)  # one thread per camera, up to the cores
         reps = 3 if quick else 11
         fast_ms, fast_wall = _median_ms(
             lambda: fast.render(scene, (0, 0, 0), rng=np.random.default_rng(0)), reps

@@ -85,6 +85,9 @@ class RenderResult:
         All-in-focus scene radiance (unit light and a 0.5 albedo give ~0.5).
     blurred : (n, H, W) ndarray of float32
         Defocused radiance, before the sensor model.
+
+    ``depth``, ``radiance`` and ``blurred`` are read-only: a renderer that reuses a static
+    view (see :class:`Renderer`'s ``reuse_static``) hands the same arrays out again.
     """
 
     images: NDArray[np.uint8]
@@ -135,6 +138,13 @@ class Renderer:
         Cameras rendered at once, each on its own thread (the C kernels and OpenCV release
         the GIL). Default :func:`default_threads`: one per camera up to the usable cores.
         The images do not depend on it.
+    reuse_static : bool, default True
+        When nothing the defocused field depends on has changed since the previous frame
+        (the rig's pose and floor height, the focus distances, and every primitive that can
+        appear in a camera's view, incl. its margin), reuse that frame's field and draw
+        only the sensor noise anew, as a robot standing still in a still scene sees the
+        same picture with new noise. The images are the ones rendering afresh would give,
+        bit for bit (tests); it only saves the time. Benchmarks turn it off.
     """
 
     def __init__(
@@ -149,6 +159,7 @@ class Renderer:
         defocus: str = "fast",
         backend: str = "auto",
         threads: int | None = None,
+        reuse_static: bool = True,
     ) -> None:
         if not isinstance(rig, Rig):
             raise ConfigError(f"rig: expected a focusnav.Rig, got {type(rig).__name__}")
@@ -193,6 +204,8 @@ class Renderer:
         self.backend = "c" if backend == "auto" and _fast.available() else backend
         if self.backend == "auto":
             self.backend = "numpy"
+        self.reuse_static = bool(reuse_static)
+        self._last: tuple[tuple[Any, ...], tuple[Any, Any, Any]] | None = None
 
     # ------------------------------------------------------------------ helpers
     def _focus(self, focus_m: Sequence[float] | None) -> tuple[float, ...]:
@@ -245,6 +258,39 @@ class Renderer:
                 )
             )
         return out
+
+    def _static_key(
+        self,
+        packed: PackedScene,
+        pose: tuple[float, float, float],
+        base_z: float,
+        focus: tuple[float, ...],
+    ) -> tuple[Any, ...]:
+        """Everything the defocused field of a frame depends on (see ``reuse_static``).
+
+        The casters test a primitive only inside its screen box in a camera (with the
+        margin), so a primitive whose box is empty in every camera changes nothing; the
+        others enter in their order (it settles equal-depth ties).
+        """
+        cams = [c.with_margin(self.margin_px) for c in self._cameras(pose, base_z, focus)]
+        seen = np.zeros(packed.n_prims, dtype=np.bool_)
+        for cam in cams:
+            b = _raycast.screen_boxes(cam, packed)
+            seen |= (b[:, 0] < b[:, 1]) & (b[:, 2] < b[:, 3])
+        nb = packed.n_boxes
+        config = (self.rig, self.step_px, self.base_sigma_px, self.fill, self.margin_px)
+        return (
+            config,
+            (self.defocus, self.backend, MAX_BLUR_PX),
+            pose,
+            base_z,
+            focus,
+            packed.sky,
+            packed.boxes[seen[:nb]].tobytes(),
+            packed.cyls[seen[nb:]].tobytes(),
+            packed.prim_tex[seen].tobytes(),
+            packed.prim_mat[seen].tobytes(),
+        )
 
     def cast(
         self, cam: Camera, packed: PackedScene
@@ -469,11 +515,24 @@ class Renderer:
             def expose(i: int, blurred: NDArray[np.float32]) -> None:
                 images[i] = sensor.expose_camera(blurred, float(g[i]), noise[i])
 
-            rad, dep, blur = self._field(packed, at(0.0), float(base_z), focus, expose)
+            p0 = at(0.0)
+            key = self._static_key(packed, p0, float(base_z), focus) if self.reuse_static else None
+            last = self._last
+            if key is not None and last is not None and last[0] == key:
+                rad, dep, blur = last[1]
+                for i in range(n):
+                    expose(i, blur[i])
+            else:
+                rad, dep, blur = self._field(packed, p0, float(base_z), focus, expose)
+                for arr in (rad, dep, blur):
+                    arr.flags.writeable = False
+                self._last = None if key is None else (key, (rad, dep, blur))
             return RenderResult(images=images, depth=dep, radiance=rad, blurred=blur)
         rad, dep, blur = exposure(0.0)
         if sensor.interlace and moving:
             blur = blur.copy()
             blur[:, 1::2] = exposure(sensor.field_interval_s)[2][:, 1::2]
         images = sensor.expose(blur, rng=rng, gains=gains)
+        for arr in (rad, dep, blur):
+            arr.flags.writeable = False
         return RenderResult(images=images, depth=dep, radiance=rad, blurred=blur)
