@@ -205,3 +205,51 @@ def test_wide_blurs_filtered_at_reduced_resolution_match_the_full_disc() -> None
     # a flat field stays flat through it
     flat = defocus(np.full((h, w), 0.37, np.float32), dio, OPTICS)
     np.testing.assert_allclose(flat, 0.37, atol=1e-5)
+
+
+@st.composite
+def _masks(draw: st.DrawFn) -> np.ndarray:
+    """0/1 masks of the shapes a layer's support takes: bands, blobs, specks, empty, full."""
+    h = draw(st.integers(1, 70))
+    w = draw(st.integers(1, 70))
+    seed = draw(st.integers(0, 2**32 - 1))
+    kind = draw(st.sampled_from(["band", "blobs", "specks", "empty", "full"]))
+    rng = np.random.default_rng(seed)
+    m = np.zeros((h, w), np.uint8)
+    if kind == "band":
+        r0, r1 = sorted(rng.integers(0, h + 1, 2))
+        m[r0:r1] = 1
+        m[r0:r1, : rng.integers(0, w + 1)] = 0  # a ragged end
+    elif kind == "blobs":
+        coarse = (rng.random((5, 5)) < 0.4).astype(np.uint8)
+        m = np.asarray(cv2.resize(coarse, (w, h), interpolation=cv2.INTER_NEAREST), np.uint8)
+    elif kind == "specks":
+        m = (rng.random((h, w)) < 0.05).astype(np.uint8)
+    elif kind == "full":
+        m[:] = 1
+    return m
+
+
+@settings(max_examples=300, deadline=None)
+@given(mask=_masks(), reach=st.integers(0, 60))
+def test_dilate_ellipse_is_opencvs_dilation(mask: np.ndarray, reach: int) -> None:
+    from focusnav.sim.render._defocus import _ellipse, dilate_ellipse
+
+    got = dilate_ellipse(mask, reach)
+    want = cv2.dilate(mask, _ellipse(reach)[0])
+    assert got.dtype == np.uint8 and got.shape == mask.shape
+    np.testing.assert_array_equal(got, want)
+
+
+def test_dilate_ellipse_grows_a_point_into_the_ellipse() -> None:
+    from focusnav.sim.render._defocus import _ellipse, dilate_ellipse
+
+    m = np.zeros((41, 41), np.uint8)
+    m[20, 20] = 1
+    for reach in (1, 7, 20):
+        se = _ellipse(reach)[0]
+        got = dilate_ellipse(m, reach)
+        np.testing.assert_array_equal(got[20 - reach : 21 + reach, 20 - reach : 21 + reach], se)
+        assert got.sum() == se.sum()
+    with pytest.raises(ValueError, match="reach"):
+        dilate_ellipse(m, -1)

@@ -638,6 +638,96 @@ static PyObject *dioptre_bins(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* dilate_rows(src u8[H*W], H, W, hw i32[2R+1], out u8[H*W]): binary dilation of a 0/1 mask
+ * by a structuring element whose row R + dy is the run dx in [-hw[R + dy], hw[R + dy]]
+ * (hw < 0: an empty row), the pixels outside the mask counting as 0: cv2.dilate with such
+ * an element (an ellipse of getStructuringElement) and its default border, exactly, in
+ * time that grows with the runs of 1s per row instead of with the element's area. Each
+ * input row is read as runs; an output row marks the runs of the 2R + 1 rows around it,
+ * widened by their half-widths, in a difference array. */
+static PyObject *dilate_rows(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_buffer bs, bh, bo;
+    Py_ssize_t H, W;
+    if (!PyArg_ParseTuple(args, "y*nny*w*", &bs, &H, &W, &bh, &bo)) return NULL;
+    const uint8_t *S = bs.buf;
+    const int32_t *hw = bh.buf;
+    uint8_t *O = bo.buf;
+    Py_ssize_t nse = bh.len / (Py_ssize_t)sizeof(int32_t), R = nse / 2;
+    if (bs.len < H * W || bo.len < H * W || nse % 2 != 1) {
+        RELEASE(&bs, &bh, &bo);
+        PyErr_SetString(PyExc_ValueError, "dilate_rows: buffer sizes do not match");
+        return NULL;
+    }
+    /* runs of each row: [rs[i], re[i]) for i in [first[r], first[r + 1]) */
+    Py_ssize_t maxruns = H * ((W + 1) / 2) + 1;
+    Py_ssize_t *first = malloc((size_t)(H + 1) * sizeof(Py_ssize_t));
+    int32_t *rs = malloc((size_t)maxruns * sizeof(int32_t));
+    int32_t *re = malloc((size_t)maxruns * sizeof(int32_t));
+    int32_t *diff = malloc((size_t)(W + 1) * sizeof(int32_t));
+    if (!first || !rs || !re || !diff) {
+        free(first);
+        free(rs);
+        free(re);
+        free(diff);
+        RELEASE(&bs, &bh, &bo);
+        return PyErr_NoMemory();
+    }
+    Py_BEGIN_ALLOW_THREADS
+    Py_ssize_t nr = 0;
+    for (Py_ssize_t r = 0; r < H; r++) {
+        first[r] = nr;
+        const uint8_t *row = S + r * W;
+        Py_ssize_t c = 0;
+        while (c < W) {
+            while (c < W && !row[c]) c++;
+            if (c == W) break;
+            Py_ssize_t c0 = c;
+            while (c < W && row[c]) c++;
+            rs[nr] = (int32_t)c0;
+            re[nr] = (int32_t)c;
+            nr++;
+        }
+    }
+    first[H] = nr;
+    for (Py_ssize_t r = 0; r < H; r++) {
+        uint8_t *orow = O + r * W;
+        int any = 0;
+        for (Py_ssize_t dy = -R; dy <= R; dy++) {
+            Py_ssize_t q = r + dy;
+            int32_t h = hw[R + dy];
+            if (q < 0 || q >= H || h < 0 || first[q] == first[q + 1]) continue;
+            if (!any) {
+                memset(diff, 0, (size_t)(W + 1) * sizeof(int32_t));
+                any = 1;
+            }
+            for (Py_ssize_t i = first[q]; i < first[q + 1]; i++) {
+                Py_ssize_t a = rs[i] - h, b = re[i] + h;
+                if (a < 0) a = 0;
+                if (b > W) b = W;
+                diff[a]++;
+                diff[b]--;
+            }
+        }
+        if (!any) {
+            memset(orow, 0, (size_t)W);
+            continue;
+        }
+        int32_t run = 0;
+        for (Py_ssize_t c = 0; c < W; c++) {
+            run += diff[c];
+            orow[c] = run > 0;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    free(first);
+    free(rs);
+    free(re);
+    free(diff);
+    RELEASE(&bs, &bh, &bo);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"cast_shade", cast_shade, METH_VARARGS, "Ray cast and shade a pinhole camera."},
     {"layer_weights", layer_weights, METH_VARARGS, "Each pixel's layers and weight."},
@@ -645,6 +735,7 @@ static PyMethodDef methods[] = {
     {"coverage", coverage, METH_VARARGS, "A layer's coverage on a window."},
     {"behind", behind, METH_VARARGS, "Coverage of the nearer layers on a window."},
     {"over", over, METH_VARARGS, "Composite a blurred layer over the accumulators."},
+    {"dilate_rows", dilate_rows, METH_VARARGS, "Binary dilation by a row-run element."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ckernel",

@@ -44,6 +44,7 @@ __all__ = [
     "DefocusOptics",
     "defocus",
     "defocus_reference_layered",
+    "dilate_ellipse",
     "disc_kernel",
     "hidden_candidates",
     "plan_layers",
@@ -300,6 +301,46 @@ def _filter_reduced(img: F32, diameter: float) -> F32:
     blurred = _filter(small.astype(np.float32, copy=False), disc_kernel(diameter / k))
     up = np.asarray(cv2.resize(blurred, (ww, hh), interpolation=cv2.INTER_CUBIC))
     return np.ascontiguousarray(up[:h, :w], dtype=np.float32)
+
+
+@lru_cache(maxsize=256)
+def _ellipse(reach: int) -> tuple[NDArray[np.uint8], NDArray[np.int32]]:
+    """OpenCV's elliptic structuring element ``2 reach + 1`` wide, and each row's half-width.
+
+    Every row of it is one run of 1s centred on the middle column (checked here), so the
+    half-widths describe it whole (-1 for an empty row).
+    """
+    se = np.asarray(
+        cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1, 2 * reach + 1)), np.uint8
+    )
+    hw = np.full(se.shape[0], -1, dtype=np.int32)
+    for i, row in enumerate(se):
+        nz = np.flatnonzero(row)
+        if nz.size:
+            if nz.size != nz[-1] - nz[0] + 1 or nz[0] + nz[-1] != 2 * reach:
+                raise AssertionError(f"structuring element row {i} is not a centred run")
+            hw[i] = (nz.size - 1) // 2
+    se.flags.writeable = False
+    hw.flags.writeable = False
+    return se, hw
+
+
+def dilate_ellipse(mask: NDArray[np.uint8], reach: int) -> NDArray[np.uint8]:
+    """``cv2.dilate(mask, ellipse)`` of a 0/1 ``uint8`` mask, the ellipse ``2 reach + 1`` wide.
+
+    The same 0/1 array as OpenCV's (tests), from the C kernel when it is built: it works on
+    each row's runs of 1s, so a wide ellipse costs little more than a narrow one (OpenCV's
+    cost grows with the element; a layer near a lens has a reach of ~50 px).
+    """
+    if reach < 0:
+        raise ValueError(f"reach: expected an integer >= 0, got {reach!r}")
+    se, hw = _ellipse(int(reach))
+    if _ck is None or mask.ndim != 2:
+        return np.asarray(cv2.dilate(mask, se), np.uint8)
+    src = np.ascontiguousarray(mask, dtype=np.uint8)
+    out = np.empty(src.shape, dtype=np.uint8)
+    _ck.dilate_rows(src, src.shape[0], src.shape[1], hw, out)
+    return out
 
 
 def _filter(img: F32, kernel: F32) -> F32:
@@ -693,10 +734,7 @@ def _composite_banded(
             if pos.any():
                 reach = math.ceil(float(blur[k:].max()) / 2.0 + float(blur[k]) / 2.0) + 1
                 g = _grow(win, reach, h, w)
-                se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1, 2 * reach + 1))
-                near_mask = np.asarray(
-                    cv2.dilate(_embed(pos.astype(np.uint8), win, g), se), np.uint8
-                )
+                near_mask = dilate_ellipse(_embed(pos.astype(np.uint8), win, g), reach)
                 hid = bands.behind(k + 2, g, near_mask)
                 hbox = _bbox(hid > 0)
                 if hbox is not None:
