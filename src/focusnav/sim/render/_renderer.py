@@ -281,7 +281,7 @@ class Renderer:
         config = (self.rig, self.step_px, self.base_sigma_px, self.fill, self.margin_px)
         return (
             config,
-            (self.defocus, self.backend, MAX_BLUR_PX),
+            (self.defocus, self.backend, MAX_BLUR_PX, _defocus.PYRAMID_MIN_BLUR_PX),
             pose,
             base_z,
             focus,
