@@ -253,3 +253,14 @@ def test_dilate_ellipse_grows_a_point_into_the_ellipse() -> None:
         assert got.sum() == se.sum()
     with pytest.raises(ValueError, match="reach"):
         dilate_ellipse(m, -1)
+
+
+def test_disc_kernels_built_on_one_blas_thread_are_those_of_blas_default_threads() -> None:
+    from focusnav.sim.render import _defocus
+
+    rng = np.random.default_rng(3)
+    for key in rng.integers(500, 60000, 12):
+        one = _defocus._disc_kernel_cached.__wrapped__(int(key))  # one BLAS thread
+        default = _defocus._disc_kernel(int(key))  # BLAS's own thread count
+        assert one.shape == default.shape
+        np.testing.assert_array_equal(one, default)

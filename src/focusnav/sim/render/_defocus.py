@@ -25,14 +25,16 @@ from __future__ import annotations
 
 import importlib
 import math
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 from types import ModuleType
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from threadpoolctl import ThreadpoolController
 
 _ck: ModuleType | None
 try:  # the per-pixel loops of the banded compositor (same results as the NumPy ones)
@@ -93,8 +95,31 @@ def _lanczos(x: F64) -> F64:
     return np.asarray(np.where(np.abs(x) < _LANCZOS_A, out, 0.0), dtype=np.float64)
 
 
+_BLAS: ThreadpoolController | None = None
+_BLAS_LOCK = threading.Lock()
+
+
+def _one_blas_thread() -> Any:
+    """A context in which BLAS runs on one thread (see :func:`_disc_kernel_cached`)."""
+    global _BLAS
+    with _BLAS_LOCK:
+        if _BLAS is None:
+            _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
+
+
 @lru_cache(maxsize=1024)
 def _disc_kernel_cached(key: int) -> F32:
+    # The two matrix products run on one BLAS thread: a moving person's layers need new
+    # discs every frame (~80 per frame for a person 0.5-0.9 m away), and BLAS's own
+    # threads, competing with the renderer's, made each disc ~5x slower on two cores.
+    # OpenBLAS splits the product across threads without reordering its sums, so the
+    # kernels are the same bit for bit (checked over 400 diameters).
+    with _one_blas_thread():
+        return _disc_kernel(key)
+
+
+def _disc_kernel(key: int) -> F32:
     diameter = key / 1000.0
     r = diameter / 2.0
     half = math.ceil(r) + _LANCZOS_A
