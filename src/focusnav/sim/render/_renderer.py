@@ -135,9 +135,11 @@ class Renderer:
     backend : {"auto", "c", "numpy"}
         Ray casting and texturing in the C kernel (``"auto"`` uses it when built) or NumPy.
     threads : int, optional
-        Cameras rendered at once, each on its own thread (the C kernels and OpenCV release
-        the GIL). Default :func:`default_threads`: one per camera up to the usable cores.
-        The images do not depend on it.
+        Threads a frame is rendered on (the C kernels and OpenCV release the GIL): with the
+        C backend each camera's ray cast is split into one band of rows per thread, then
+        the cameras are defocused and exposed each on its own thread. Default
+        :func:`default_threads`: one per camera up to the usable cores. The images do not
+        depend on it.
     reuse_static : bool, default True
         When nothing the defocused field depends on has changed since the previous frame
         (the rig's pose and floor height, the focus distances, and every primitive that can
