@@ -112,7 +112,7 @@ def _one_blas_thread() -> Any:
 def _disc_kernel_cached(key: int) -> F32:
     # The two matrix products run on one BLAS thread: a moving person's layers need new
     # discs every frame (~80 per frame for a person 0.5-0.9 m away), and BLAS's own
-    # threads, competing with the renderer's, made each disc ~5x slower on two cores.
+    # threads, competing with the renderer's, made each disc ~4.5x slower on two cores.
     # OpenBLAS splits the product across threads without reordering its sums, so the
     # kernels are the same bit for bit (checked over 400 diameters).
     with _one_blas_thread():

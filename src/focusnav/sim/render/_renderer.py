@@ -261,9 +261,16 @@ class Renderer:
             )
         return out
 
+    def _margin_cameras(
+        self, pose: tuple[float, float, float], base_z: float, focus: tuple[float, ...]
+    ) -> list[Camera]:
+        """The cameras at ``pose``, each grown by the margin the defocus reads from."""
+        return [c.with_margin(self.margin_px) for c in self._cameras(pose, base_z, focus)]
+
     def _static_key(
         self,
         packed: PackedScene,
+        cams: list[Camera],
         pose: tuple[float, float, float],
         base_z: float,
         focus: tuple[float, ...],
@@ -274,7 +281,6 @@ class Renderer:
         margin), so a primitive whose box is empty in every camera changes nothing; the
         others enter in their order (it settles equal-depth ties).
         """
-        cams = [c.with_margin(self.margin_px) for c in self._cameras(pose, base_z, focus)]
         seen = np.zeros(packed.n_prims, dtype=np.bool_)
         for cam in cams:
             b = _raycast.screen_boxes(cam, packed)
@@ -334,12 +340,13 @@ class Renderer:
     def _field(
         self,
         packed: PackedScene,
-        pose: tuple[float, float, float],
-        base_z: float,
+        cams: list[Camera],
         focus: tuple[float, ...],
         expose: Callable[[int, NDArray[np.float32]], None] | None = None,
     ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
-        """Radiance, depth and defocused radiance ``(n, H, W)`` of every camera at ``pose``.
+        """Radiance, depth and defocused radiance ``(n, H, W)`` of every camera.
+
+        ``cams`` are :meth:`_margin_cameras` at the frame's pose.
 
         ``expose(i, blurred_i)``, if given, is called on camera ``i``'s thread as soon as
         its defocused image is done.
@@ -350,7 +357,6 @@ class Renderer:
         dep = np.empty((n, h, w), dtype=np.float32)
         blur = np.empty((n, h, w), dtype=np.float32)
         fn = _DEFOCUS[self.defocus]
-        cams = [c.with_margin(m) for c in self._cameras(pose, base_z, focus)]
         threaded = self.threads > 1 and n > 1
         if threaded:
             atlas()  # built once, before the threads (else each would build its own)
@@ -470,6 +476,7 @@ class Renderer:
             if not (math.isfinite(v) and math.isfinite(om)):
                 raise ConfigError(f"velocity: expected finite (v, omega), got {velocity!r}")
         packed = pack_scene(scene)
+        bz = float(base_z)
         sensor = self.sensor
         moving = velocity is not None and (v != 0.0 or om != 0.0)
 
@@ -489,14 +496,13 @@ class Renderer:
             t0: float,
         ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
             if sensor.exposure_s <= 0 or not moving or sensor.motion_samples == 1:
-                return self._field(packed, at(t0), float(base_z), focus)
+                return self._field(packed, self._margin_cameras(at(t0), bz, focus), focus)
             k = sensor.motion_samples
             acc = None
             first = None
             for j in range(k):
-                res = self._field(
-                    packed, at(t0 + sensor.exposure_s * (j + 0.5) / k), float(base_z), focus
-                )
+                pose_j = at(t0 + sensor.exposure_s * (j + 0.5) / k)
+                res = self._field(packed, self._margin_cameras(pose_j, bz, focus), focus)
                 first = res if first is None else first
                 acc = res[2].copy() if acc is None else acc + res[2]
             assert first is not None and acc is not None
@@ -518,14 +524,15 @@ class Renderer:
                 images[i] = sensor.expose_camera(blurred, float(g[i]), noise[i])
 
             p0 = at(0.0)
-            key = self._static_key(packed, p0, float(base_z), focus) if self.reuse_static else None
+            cams = self._margin_cameras(p0, bz, focus)
+            key = self._static_key(packed, cams, p0, bz, focus) if self.reuse_static else None
             last = self._last
             if key is not None and last is not None and last[0] == key:
                 rad, dep, blur = last[1]
                 for i in range(n):
                     expose(i, blur[i])
             else:
-                rad, dep, blur = self._field(packed, p0, float(base_z), focus, expose)
+                rad, dep, blur = self._field(packed, cams, focus, expose)
                 for arr in (rad, dep, blur):
                     arr.flags.writeable = False
                 self._last = None if key is None else (key, (rad, dep, blur))
