@@ -156,6 +156,29 @@ def test_layer_pieces_partition_the_support(seed: int, pad: int) -> None:
     assert np.all(count[support] == 1)
 
 
+@given(
+    st.integers(min_value=0, max_value=2**32 - 1),
+    st.integers(min_value=0, max_value=12),
+    st.integers(min_value=1, max_value=12),
+)
+@settings(max_examples=60, deadline=None)
+def test_layer_pieces_of_the_c_kernel_are_those_of_numpy(seed: int, pad: int, blobs: int) -> None:
+    """The same rectangles in the same order (their blurs are summed in that order)."""
+    from focusnav.sim.render import _defocus
+
+    if _defocus._ck is None:
+        pytest.skip("C kernel not built")
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(1, 160)), int(rng.integers(1, 220))
+    support = np.zeros((h, w), dtype=bool)
+    for _ in range(blobs):
+        r, c = rng.integers(0, h), rng.integers(0, w)
+        support[r : r + int(rng.integers(1, 50)), c : c + int(rng.integers(1, 50))] = True
+    if rng.random() < 0.3:
+        support &= rng.random((h, w)) < 0.05  # scattered pixels
+    assert _defocus._pieces(support, pad) == _defocus._pieces_numpy(support, pad)
+
+
 def test_fast_matches_straightforward_on_scattered_objects() -> None:
     """Thin posts and blobs far apart at one depth (a layer split into pieces) in front of
     a floor-like ramp."""

@@ -728,6 +728,157 @@ static PyObject *dilate_rows(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* pieces(support u8[H*W], H, W, pad, block, piece_cost): _defocus._pieces, the same
+ * rectangles in the same order (the blurred pieces are summed in that order): the
+ * support's bounding box, its cells of block x block px (from the box's corner) that hold
+ * a pixel, each cell row's runs of such cells merged down the rows while a run keeps its
+ * columns, each rectangle shrunk to the support inside it; the bounding box alone when
+ * the box is small, every cell is occupied, or the pieces cost at least as much
+ * ((rows + 2 pad + 2) (cols + 2 pad + 2) + piece_cost each). Returns a list of
+ * (r0, r1, c0, c1), window coordinates; [] for an empty support. */
+typedef struct {
+    Py_ssize_t r0, r1, c0, c1;
+} Rect;
+
+static int tight_box(const uint8_t *S, Py_ssize_t W, Rect in, Rect *out) {
+    Py_ssize_t r0 = -1, r1 = -1, c0 = PY_SSIZE_T_MAX, c1 = -1;
+    for (Py_ssize_t r = in.r0; r < in.r1; r++) {
+        const uint8_t *row = S + r * W;
+        Py_ssize_t a = in.c0, b = in.c1;
+        while (a < b && !row[a]) a++;
+        if (a == b) continue;
+        while (!row[b - 1]) b--;
+        if (r0 < 0) r0 = r;
+        r1 = r + 1;
+        if (a < c0) c0 = a;
+        if (b > c1) c1 = b;
+    }
+    if (r0 < 0) return 0;
+    out->r0 = r0, out->r1 = r1, out->c0 = c0, out->c1 = c1;
+    return 1;
+}
+
+static PyObject *rects_list(const Rect *rs, Py_ssize_t n) {
+    PyObject *out = PyList_New(n);
+    if (!out) return NULL;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *t = Py_BuildValue("(nnnn)", rs[i].r0, rs[i].r1, rs[i].c0, rs[i].c1);
+        if (!t) {
+            Py_DECREF(out);
+            return NULL;
+        }
+        PyList_SET_ITEM(out, i, t);
+    }
+    return out;
+}
+
+static PyObject *pieces(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_buffer bs;
+    Py_ssize_t H, W, pad, bsz, pcost;
+    if (!PyArg_ParseTuple(args, "y*nnnnn", &bs, &H, &W, &pad, &bsz, &pcost)) return NULL;
+    if (bs.len < H * W || bsz < 1) {
+        PyBuffer_Release(&bs);
+        PyErr_SetString(PyExc_ValueError, "pieces: buffer size or block does not match");
+        return NULL;
+    }
+    const uint8_t *S = bs.buf;
+    Rect box;
+    Rect whole = {0, H, 0, W};
+    if (!tight_box(S, W, whole, &box)) {
+        PyBuffer_Release(&bs);
+        return PyList_New(0);
+    }
+    Py_ssize_t hh = box.r1 - box.r0, ww = box.c1 - box.c0;
+    if (hh * ww < 4 * bsz * bsz) {
+        PyBuffer_Release(&bs);
+        return rects_list(&box, 1);
+    }
+    Py_ssize_t nby = (hh + bsz - 1) / bsz, nbx = (ww + bsz - 1) / bsz;
+    uint8_t *occ = calloc((size_t)(nby * nbx), 1);
+    /* runs: per cell row at most (nbx + 1) / 2; rects at most all of them */
+    Py_ssize_t maxr = nby * ((nbx + 1) / 2) + 1;
+    Rect *rects = malloc((size_t)maxr * sizeof(Rect));
+    Py_ssize_t *prev = malloc((size_t)(nbx + 1) * sizeof(Py_ssize_t)); /* rect of run at x0 */
+    Py_ssize_t *prev_x1 = malloc((size_t)(nbx + 1) * sizeof(Py_ssize_t));
+    Py_ssize_t *cur = malloc((size_t)(nbx + 1) * sizeof(Py_ssize_t));
+    Py_ssize_t *cur_x1 = malloc((size_t)(nbx + 1) * sizeof(Py_ssize_t));
+    if (!occ || !rects || !prev || !prev_x1 || !cur || !cur_x1) {
+        free(occ), free(rects), free(prev), free(prev_x1), free(cur), free(cur_x1);
+        PyBuffer_Release(&bs);
+        return PyErr_NoMemory();
+    }
+    Py_ssize_t all = 1;
+    for (Py_ssize_t r = 0; r < hh; r++) {
+        const uint8_t *row = S + (box.r0 + r) * W + box.c0;
+        uint8_t *orow = occ + (r / bsz) * nbx;
+        for (Py_ssize_t bx = 0, c = 0; bx < nbx; bx++) {
+            Py_ssize_t e = c + bsz < ww ? c + bsz : ww;
+            if (!orow[bx]) {
+                uint8_t any = 0;
+                for (Py_ssize_t q = c; q < e; q++) any |= row[q];
+                orow[bx] = any != 0;
+            }
+            c = e;
+        }
+    }
+    for (Py_ssize_t i = 0; i < nby * nbx; i++)
+        if (!occ[i]) all = 0;
+    PyObject *result = NULL;
+    if (all) {
+        result = rects_list(&box, 1);
+        goto done;
+    }
+    Py_ssize_t nr = 0, prev_row = -2;
+    for (Py_ssize_t x = 0; x <= nbx; x++) prev[x] = cur[x] = -1;
+    for (Py_ssize_t by = 0; by < nby; by++) {
+        const uint8_t *orow = occ + by * nbx;
+        int any = 0;
+        for (Py_ssize_t x = 0; x <= nbx; x++) cur[x] = -1;
+        Py_ssize_t x = 0;
+        while (x < nbx) {
+            while (x < nbx && !orow[x]) x++;
+            if (x == nbx) break;
+            Py_ssize_t x0 = x;
+            while (x < nbx && orow[x]) x++;
+            any = 1;
+            Py_ssize_t i = -1;
+            if (prev_row == by - 1 && prev[x0] >= 0 && prev_x1[x0] == x) i = prev[x0];
+            if (i < 0) {
+                rects[nr].r0 = by, rects[nr].r1 = by + 1, rects[nr].c0 = x0, rects[nr].c1 = x;
+                i = nr++;
+            } else
+                rects[i].r1 = by + 1;
+            cur[x0] = i;
+            cur_x1[x0] = x;
+        }
+        if (any) {
+            /* the runs of this row are the ones the next row may continue */
+            Py_ssize_t *t = prev;
+            prev = cur, cur = t;
+            t = prev_x1, prev_x1 = cur_x1, cur_x1 = t;
+            prev_row = by;
+        }
+    }
+    Py_ssize_t cost_pieces = 0;
+    for (Py_ssize_t i = 0; i < nr; i++) {
+        Rect cell = {box.r0 + rects[i].r0 * bsz, box.r0 + rects[i].r1 * bsz,
+                     box.c0 + rects[i].c0 * bsz, box.c0 + rects[i].c1 * bsz};
+        if (cell.r1 > box.r1) cell.r1 = box.r1;
+        if (cell.c1 > box.c1) cell.c1 = box.c1;
+        Rect t;
+        tight_box(S, W, cell, &t); /* the cells were marked: not empty */
+        rects[i] = t;
+        cost_pieces += (t.r1 - t.r0 + 2 * pad + 2) * (t.c1 - t.c0 + 2 * pad + 2) + pcost;
+    }
+    Py_ssize_t cost_box = (hh + 2 * pad + 2) * (ww + 2 * pad + 2) + pcost;
+    result = cost_pieces >= cost_box ? rects_list(&box, 1) : rects_list(rects, nr);
+done:
+    free(occ), free(rects), free(prev), free(prev_x1), free(cur), free(cur_x1);
+    PyBuffer_Release(&bs);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"cast_shade", cast_shade, METH_VARARGS, "Ray cast and shade a pinhole camera."},
     {"layer_weights", layer_weights, METH_VARARGS, "Each pixel's layers and weight."},
@@ -736,6 +887,7 @@ static PyMethodDef methods[] = {
     {"behind", behind, METH_VARARGS, "Coverage of the nearer layers on a window."},
     {"over", over, METH_VARARGS, "Composite a blurred layer over the accumulators."},
     {"dilate_rows", dilate_rows, METH_VARARGS, "Binary dilation by a row-run element."},
+    {"pieces", pieces, METH_VARARGS, "A layer support's pieces, filtered one by one."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ckernel",

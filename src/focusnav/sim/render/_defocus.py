@@ -587,8 +587,18 @@ def _pieces(support: NDArray[np.bool_], pad: int) -> list[Box]:
     The support is marked on a grid of ``_BLOCK`` px; each grid row's runs of marked cells
     are rectangles, merged down the rows while a run keeps its columns; each is shrunk to
     the support inside it. Returns ``[]`` for an empty support, the bounding box alone when
-    splitting does not pay.
+    splitting does not pay. In the C kernel when it is built (the same rectangles in the
+    same order: the pieces' blurs are summed in that order).
     """
+    if _ck is not None and support.ndim == 2:
+        s8 = np.ascontiguousarray(support, dtype=np.bool_).view(np.uint8)
+        out: list[Box] = _ck.pieces(s8, s8.shape[0], s8.shape[1], pad, _BLOCK, _PIECE_COST_PX)
+        return out
+    return _pieces_numpy(support, pad)
+
+
+def _pieces_numpy(support: NDArray[np.bool_], pad: int) -> list[Box]:
+    """:func:`_pieces` in NumPy (the C kernel's twin)."""
     box = _bbox(support)
     if box is None:
         return []
@@ -747,12 +757,12 @@ def _composite_banded(
                     assert a is not None and c is not None
                     a, c = _embed(a, win, big), _embed(c, win, big)
                 win = big
-                fk = np.zeros_like(a)
-                fk[fr - big[0], fc - big[2]] = f
-                rk = np.zeros_like(a)
-                rk[fr - big[0], fc - big[2]] = r2[idx]
-                a = a + fk
-                c = c + fk * rk
+                # a and c are this layer's own arrays: add the hidden pixels in place (the
+                # values of adding a zero-filled image of them, which leaves a, c >= 0
+                # unchanged elsewhere; the pixels are distinct)
+                at = (fr - big[0], fc - big[2])
+                a[at] += f
+                c[at] += f * r2[idx]
         elif fill and k + 2 < n and win is not None:
             assert a is not None and c is not None
             pos = a > 0
