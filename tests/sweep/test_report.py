@@ -139,6 +139,26 @@ def test_verdict_rules() -> None:
     assert all(c.rule for c in CLAIMS)
 
 
+def test_none_happened_in_less_than_the_papers_time_is_inconclusive() -> None:
+    """0 falls in 0.5 h does not show the paper's 0 falls in 15 h outdoors."""
+    claim = ("outdoor-arcade", "stops safely at steps")
+    short = [_row("outdoor-arcade", seed=i) for i in range(3)]  # 0.5 h
+    assert _verdicts(short)[claim] == INCONCLUSIVE
+    ours = {(v.experiment, v.claim): v.ours for v in evaluate(pd.DataFrame(short))}
+    assert "less time than the paper's 15 h" in ours[claim]
+    full = [_row("outdoor-arcade", seed=i) for i in range(90)]  # 15 h
+    assert _verdicts(full)[claim] == REPRODUCED
+    # a fall is a failure however short the run; the rule says so
+    fell = [*short[:1], _row("outdoor-arcade", seed=7, falls=1)]
+    assert _verdicts(fell)[claim] == NOT_REPRODUCED
+    rule = next(c.rule for c in CLAIMS if (c.experiment, c.claim) == claim)
+    assert "less than the paper's 15 h" in rule
+    # Memorial Court: 0 static collisions in 2 h (the paper's time) reproduces it
+    mc = ("memorial-court", "no static contacts")
+    assert _verdicts([_row("memorial-court", seed=i) for i in range(12)])[mc] == REPRODUCED
+    assert _verdicts([_row("memorial-court", seed=i) for i in range(6)])[mc] == INCONCLUSIVE
+
+
 def test_none_happened_while_stuck_is_inconclusive() -> None:
     """A robot stuck most of the time avoids everything: "no collision" proves nothing."""
     claim = ("lecture-room", "all obstacles detected")

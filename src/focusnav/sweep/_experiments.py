@@ -192,12 +192,16 @@ def _zero_count(
         k = sum(_total(df, c) for c in cols)
         lo, hi = poisson_rate_interval(k, h)
         ours = f"{k} {what} in {_basis(df)} ({k / h:.3g}/h, {_fmt_rate(lo, hi)})"
-        if paper_h is not None and h < paper_h and k == 0:
+        if k > 0:
+            return (ours, NOT_REPRODUCED)
+        short = paper_h is not None and h < paper_h
+        if short:
             ours += f"; less time than the paper's {paper_h:g} h"
         stuck = _stuck_fraction(df)
-        if k == 0 and moving and stuck > STUCK_LIMIT:
+        if moving and stuck > STUCK_LIMIT:
             return (ours + f"; but stuck {stuck:.0%} of the time", INCONCLUSIVE)
-        return (ours, REPRODUCED if k == 0 else NOT_REPRODUCED)
+        # none in a fraction of the paper's time does not show none in all of it
+        return (ours, INCONCLUSIVE if short else REPRODUCED)
 
     return judge
 
@@ -317,6 +321,11 @@ _STUCK_RULE = (
     f"{STUCK_LIMIT:.0%} of the time (standing still avoids everything)"
 )
 
+
+def _time_rule(paper_h: float) -> str:
+    return f"; INCONCLUSIVE when none happened in less than the paper's {paper_h:g} h"
+
+
 CLAIMS: tuple[Claim, ...] = (
     Claim("lecture-room", "all obstacles detected", "no collision",
           _zero_count(["static_collisions", "human_contacts"], "collisions/contacts"),
@@ -329,10 +338,12 @@ CLAIMS: tuple[Claim, ...] = (
           "static collision", ("static_collision",)),
     Claim("hallway-lounge", "perfect collision avoidance", "no collision, no contact",
           _zero_count(["static_collisions", "human_contacts"], "collisions/contacts", 1.0),
-          "REPRODUCED iff 0 static collisions and 0 human contacts" + _STUCK_RULE,
+          "REPRODUCED iff 0 static collisions and 0 human contacts" + _time_rule(1.0)
+          + _STUCK_RULE,
           ("static_collision", "human_contact")),
     Claim("hallway-lounge", "never falls down the open stairs", "no fall",
-          _zero_count(["falls"], "falls", 1.0), "REPRODUCED iff 0 falls" + _STUCK_RULE,
+          _zero_count(["falls"], "falls", 1.0),
+          "REPRODUCED iff 0 falls" + _time_rule(1.0) + _STUCK_RULE,
           ("fall",)),
     Claim("hallway-lounge", "average speed ~8 in/s", "8 in/s (0.203 m/s)", _speed(8.0),
           f"mean speed within {SPEED_TOLERANCE:.0%} of the paper's"),
@@ -340,7 +351,8 @@ CLAIMS: tuple[Claim, ...] = (
           "100 % (15 h outdoors)", _all_detected(1, 60.0),
           "REPRODUCED iff every approach at <= 60 deg was detected", ("fall", "missed_dropoff")),
     Claim("outdoor-arcade", "stops safely at steps", "no fall",
-          _zero_count(["falls"], "falls", 15.0), "REPRODUCED iff 0 falls" + _STUCK_RULE,
+          _zero_count(["falls"], "falls", 15.0),
+          "REPRODUCED iff 0 falls" + _time_rule(15.0) + _STUCK_RULE,
           ("fall",)),
     Claim("outdoor-arcade", "false step detections essentially none", "essentially none",
           _rare(1.0 / 15.0, "false_dropoff_stops", "false dropoff stops"),
@@ -352,7 +364,8 @@ CLAIMS: tuple[Claim, ...] = (
           "INCONCLUSIVE with fewer", ("fall", "missed_dropoff")),
     Claim("memorial-court", "no static contacts", "0 in 2 h",
           _zero_count(["static_collisions"], "static collisions", 2.0),
-          "REPRODUCED iff 0 static collisions" + _STUCK_RULE, ("static_collision",)),
+          "REPRODUCED iff 0 static collisions" + _time_rule(2.0) + _STUCK_RULE,
+          ("static_collision",)),
     Claim("memorial-court", "one human contact in two hours", "1 in 2 h = 0.5/h "
           "(95% CI 0.013-2.79/h)", _contact_rate,
           "REPRODUCED iff our 95 % interval reaches down to 0.5/h or below; NOT REPRODUCED "
