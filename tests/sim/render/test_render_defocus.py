@@ -30,6 +30,21 @@ def test_kernel_sums_to_one_and_is_centred(diameter: float) -> None:
     np.testing.assert_allclose(k, k.T, atol=1e-7)
 
 
+@given(st.integers(min_value=3, max_value=80))
+@settings(max_examples=30, deadline=None)
+def test_lanczos_rows_are_the_interpolant_on_the_full_grid(half: int) -> None:
+    """The disc kernel's interpolant, evaluated once per offset and gathered, is the same
+    doubles as evaluated at every (pixel, sub-sample) pair."""
+    from focusnav.sim.render._defocus import _SUPERSAMPLE, _lanczos, _lanczos_rows
+
+    size, ss = 2 * half + 1, _SUPERSAMPLE
+    sub = (np.arange(size * ss) + 0.5) / ss - 0.5 - half
+    full = _lanczos(np.arange(size)[:, None] - half - sub[None, :])
+    rows = _lanczos_rows(size, half)
+    assert rows.shape == full.shape and rows.flags.c_contiguous
+    assert np.array_equal(rows.view(np.int64), full.view(np.int64))
+
+
 def test_kernel_rejects_bad_diameters() -> None:
     for bad in (-1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="diameter_px"):

@@ -95,6 +95,21 @@ def _lanczos(x: F64) -> F64:
     return np.asarray(np.where(np.abs(x) < _LANCZOS_A, out, 0.0), dtype=np.float64)
 
 
+def _lanczos_rows(size: int, half: int) -> F64:
+    """``_lanczos(p - half - sub[q])`` for the pixels p and sub-samples q of a disc kernel.
+
+    The offset is exactly ``(m + (ss - 1) / 2) / ss`` with ``m = p ss - q`` (every term is a
+    multiple of 1 / (2 ss) far below 2**52), so it takes one value per m: the interpolant
+    is evaluated once per m, ~``size / 2`` times fewer than once per (p, q), and gathered
+    (the same doubles as evaluating it on the full grid).
+    """
+    ss = _SUPERSAMPLE
+    m = np.arange(size)[:, None] * ss - np.arange(size * ss)[None, :]
+    lo = -(size * ss - 1)
+    x = (np.arange(lo, (size - 1) * ss + 1) + (ss - 1) / 2) / ss
+    return _lanczos(x)[m - lo]
+
+
 _BLAS: ThreadpoolController | None = None
 _BLAS_LOCK = threading.Lock()
 
@@ -133,8 +148,7 @@ def _disc_kernel(key: int) -> F32:
     else:
         # the continuous disc convolved with the (separable) Lanczos interpolant of the
         # pixel samples, evaluated at the pixel centres
-        lz = _lanczos(np.arange(size)[:, None] - half - sub[None, :])
-        k = lz @ inside @ lz.T
+        k = (lz := _lanczos_rows(size, half)) @ inside @ lz.T
     # trim rows/columns that carry nothing (small discs need fewer lobes)
     keep = np.flatnonzero(np.abs(k).max(axis=0) > 1e-7 * np.abs(k).max())
     t = min(int(keep[0]), size - 1 - int(keep[-1]))
