@@ -51,6 +51,17 @@ def test_local_cluster_runs_product_and_isolates_failures(tmp_path: Path) -> Non
     assert (again.skipped, again.ran) == (16, 0)
 
 
+def test_longest_episodes_run_first(tmp_path: Path) -> None:
+    """On one worker the episodes finish in order of simulated duration, longest first
+    (so that a long one is not left alone at the end of a sweep), whatever the order of
+    the specs."""
+    specs = [SweepSpec(["a"], range(2), d, {}, fn=SYNTH) for d in (5.0, 60.0, 20.0)]
+    seen: list = []
+    run_sweep(specs, out=tmp_path, workers=1, progress=False, on_record=seen.append)
+    durations = [r["duration_s"] for r in seen]
+    assert durations == [60.0, 60.0, 20.0, 20.0, 5.0, 5.0]
+
+
 def test_retry_failed_reruns_only_failures(tmp_path: Path) -> None:
     spec = _spec(range(3), **{"synthetic.fail_seed": [2]})
     run_sweep(spec, out=tmp_path, serial=True, progress=False)

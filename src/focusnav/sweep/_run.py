@@ -3,7 +3,8 @@
 The client submits one task per episode not yet in the store, iterates
 ``distributed.as_completed`` over the futures and writes each record in the client
 process the moment it arrives (see :mod:`focusnav.sweep._store`), so an interrupted
-sweep loses only the episodes still running. Episodes run inside :func:`execute_episode`,
+sweep loses only the episodes still running. The longest simulated episodes are given the
+highest priority, so they run first. Episodes run inside :func:`execute_episode`,
 which turns any exception of the episode function into an ``"error"`` record with its
 traceback; a worker that dies (segfault, out of memory) is recorded the same way.
 """
@@ -336,9 +337,16 @@ def run_sweep(
             with ctx as client:
                 by_key = {}
                 futures = []
-                for ep, label in todo:
+                # longest simulated duration first (stable), so that no long episode is
+                # left to run alone on one worker at the end while the others idle
+                for ep, label in sorted(todo, key=lambda t: -t[0].duration_s):
                     fut = client.submit(
-                        execute_episode, ep, label, key=f"episode-{ep.key}", pure=False
+                        execute_episode,
+                        ep,
+                        label,
+                        key=f"episode-{ep.key}",
+                        pure=False,
+                        priority=round(ep.duration_s),
                     )
                     by_key[fut.key] = (ep, label)
                     futures.append(fut)
