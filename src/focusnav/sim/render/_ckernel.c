@@ -149,57 +149,92 @@ static inline double fetch(const Atlas *A, int64_t k, const Probe *pr) {
     return out;
 }
 
-static double hit_box(const double *o, const double *d, const double *b, int *face) {
+/* Ray-primitive hits over the pixels [c0, c1) of a row (rays from o along DX, DY, DZ): a
+ * box (x, y, half sizes, z0, z1, cos and sin of its yaw) by the slab test in its own
+ * frame, face 2 axis + (ray going down that axis); a vertical cylinder (x, y, r, z0, z1)
+ * by its side (face 6) and, seen from above or below, its cap (5 top, 4 bottom); a hit
+ * nearer than NEAR does not count. Where the primitive is strictly nearer than the
+ * pixel's nearest hit so far (best, primitive bp, face bf), it replaces it, so ties keep
+ * the lower index when the primitives come in index order. The arithmetic of
+ * _raycast.py per pixel, branch-free (the compiler may vectorise it); primitive and face
+ * are doubles (exact) so that the loop has one element width. */
+static void span_box(const double *o, const double *restrict DX, const double *restrict DY,
+                     const double *restrict DZ, const double *b, double pi, int64_t c0,
+                     int64_t c1, double *restrict best, double *restrict bp,
+                     double *restrict bf) {
     double x = b[0], y = b[1], hx = b[2], hy = b[3], z0 = b[4], z1 = b[5], c = b[6], s = b[7];
     double ox = o[0] - x, oy = o[1] - y;
-    double lo[3] = {c * ox + s * oy, -s * ox + c * oy, o[2]};
-    double ld[3] = {c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]};
-    double lob[3] = {-hx, -hy, z0}, hib[3] = {hx, hy, z1};
-    double tn[3], tf[3];
-    for (int a = 0; a < 3; a++) {
-        double q = ld[a];
-        if (fabs(q) < EPS) q = q < 0 ? -EPS : EPS;
-        double inv = 1.0 / q;
-        double t0 = (lob[a] - lo[a]) * inv, t1 = (hib[a] - lo[a]) * inv;
-        tn[a] = t0 < t1 ? t0 : t1;
-        tf[a] = t0 > t1 ? t0 : t1;
+    double lo0 = c * ox + s * oy, lo1 = -s * ox + c * oy, lo2 = o[2];
+    double lb0 = -hx, lb1 = -hy, lb2 = z0, hb0 = hx, hb1 = hy, hb2 = z1;
+    for (int64_t k = c0; k < c1; k++) {
+        double d0 = DX[k], d1 = DY[k], d2 = DZ[k];
+        double l0 = c * d0 + s * d1, l1 = -s * d0 + c * d1, l2 = d2;
+        double s0 = l0 < 0 ? -EPS : EPS, s1 = l1 < 0 ? -EPS : EPS, s2 = l2 < 0 ? -EPS : EPS;
+        double q0 = fabs(l0) < EPS ? s0 : l0;
+        double q1 = fabs(l1) < EPS ? s1 : l1;
+        double q2 = fabs(l2) < EPS ? s2 : l2;
+        double i0 = 1.0 / q0, i1 = 1.0 / q1, i2 = 1.0 / q2;
+        double a0 = (lb0 - lo0) * i0, e0 = (hb0 - lo0) * i0;
+        double a1 = (lb1 - lo1) * i1, e1 = (hb1 - lo1) * i1;
+        double a2 = (lb2 - lo2) * i2, e2 = (hb2 - lo2) * i2;
+        double n0 = a0 < e0 ? a0 : e0, f0 = a0 > e0 ? a0 : e0;
+        double n1 = a1 < e1 ? a1 : e1, f1 = a1 > e1 ? a1 : e1;
+        double n2 = a2 < e2 ? a2 : e2, f2 = a2 > e2 ? a2 : e2;
+        double ax = n1 > n0 ? 1.0 : 0.0; /* doubles throughout: vectorised as one width */
+        double tnear = n1 > n0 ? n1 : n0;
+        ax = n2 > tnear ? 2.0 : ax;
+        tnear = n2 > tnear ? n2 : tnear;
+        double tfar = f0 < f1 ? f0 : f1;
+        tfar = f2 < tfar ? f2 : tfar;
+        double neg0 = l0 < 0 ? 1.0 : 0.0, neg1 = l1 < 0 ? 1.0 : 0.0, neg2 = l2 < 0 ? 1.0 : 0.0;
+        double neg = ax == 0.0 ? neg0 : neg1;
+        neg = ax == 2.0 ? neg2 : neg;
+        double face = 2.0 * ax + neg;
+        int64_t hit = (tnear <= tfar) & (tnear > NEAR);
+        double t = hit ? tnear : INFINITY;
+        double bo = best[k], po = bp[k], fo = bf[k];
+        int64_t nearer = t < bo;
+        double bn = nearer ? t : bo, pn = nearer ? pi : po, fn = nearer ? face : fo;
+        best[k] = bn;
+        bp[k] = pn;
+        bf[k] = fn;
     }
-    int axis = 0;
-    if (tn[1] > tn[axis]) axis = 1;
-    if (tn[2] > tn[axis]) axis = 2;
-    double tnear = tn[axis];
-    double tfar = tf[0] < tf[1] ? tf[0] : tf[1];
-    if (tf[2] < tfar) tfar = tf[2];
-    if (!(tnear <= tfar && tnear > NEAR)) return INFINITY;
-    *face = 2 * axis + (ld[axis] < 0);
-    return tnear;
 }
 
-static double hit_cyl(const double *o, const double *d, const double *cy, int *face) {
+static void span_cyl(const double *o, const double *restrict DX, const double *restrict DY,
+                     const double *restrict DZ, const double *cy, double pi, int64_t c0,
+                     int64_t c1, double *restrict best, double *restrict bp,
+                     double *restrict bf) {
     double x = cy[0], y = cy[1], r = cy[2], z0 = cy[3], z1 = cy[4];
     double ox = o[0] - x, oy = o[1] - y, oz = o[2];
-    double dx = d[0], dy = d[1], dz = d[2];
-    double a = dx * dx + dy * dy, b = ox * dx + oy * dy, cc = ox * ox + oy * oy - r * r;
-    double disc = b * b - a * cc;
-    double t_side = INFINITY, t_cap = INFINITY;
-    if (disc >= 0 && a > EPS) {
-        double ts = (-b - sqrt(disc)) / a;
+    double cc = ox * ox + oy * oy - r * r, rr = r * r;
+    int64_t cap = oz > z1 || oz < z0;
+    double capface = oz > z1 ? 5.0 : 4.0;
+    double zc = oz > z1 ? z1 : z0;
+    for (int64_t k = c0; k < c1; k++) {
+        double dx = DX[k], dy = DY[k], dz = DZ[k];
+        double a = dx * dx + dy * dy, bq = ox * dx + oy * dy;
+        double disc = bq * bq - a * cc;
+        int64_t side = (disc >= 0) & (a > EPS);
+        double ts = (-bq - sqrt(side ? disc : 0.0)) / (side ? a : 1.0);
         double zs = oz + ts * dz;
-        if (ts > NEAR && zs >= z0 && zs <= z1) t_side = ts;
-    }
-    if (oz > z1 || oz < z0) {
-        double zc = oz > z1 ? z1 : z0;
+        int64_t on_side = side & (ts > NEAR) & (zs >= z0) & (zs <= z1);
+        double t_side = on_side ? ts : INFINITY;
         double q = fabs(dz) < EPS ? EPS : dz;
         double tc = (zc - oz) / q;
         double px = ox + tc * dx, py = oy + tc * dy;
-        if (tc > NEAR && px * px + py * py <= r * r) t_cap = tc;
+        int64_t on_cap = cap & (tc > NEAR) & (px * px + py * py <= rr);
+        double t_cap = on_cap ? tc : INFINITY;
+        int64_t use_side = t_side <= t_cap;
+        double t = use_side ? t_side : t_cap;
+        double face = use_side ? 6.0 : capface;
+        double bo = best[k], po = bp[k], fo = bf[k];
+        int64_t nearer = t < bo;
+        double bn = nearer ? t : bo, pn = nearer ? pi : po, fn = nearer ? face : fo;
+        best[k] = bn;
+        bp[k] = pn;
+        bf[k] = fn;
     }
-    if (t_side <= t_cap) {
-        *face = 6;
-        return t_side;
-    }
-    *face = oz > z1 ? 5 : 4;
-    return t_cap;
 }
 
 typedef struct {
@@ -349,8 +384,15 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
     int32_t *list = start ? malloc((size_t)(total > 0 ? total : 1) * sizeof(int32_t)) : NULL;
     int64_t *fillp = start ? malloc((size_t)nt * sizeof(int64_t)) : NULL;
     Hit *hits = malloc((size_t)(W > 0 ? W : 1) * sizeof(Hit));
+    /* one row's rays and nearest hits (the span path) */
+    /* (primitive and face as doubles, exact: one vector width for the compiler) */
+    double *rows_d = malloc((size_t)(W > 0 ? W : 1) * 6 * sizeof(double));
+    double *RX = rows_d, *RY = rows_d ? rows_d + W : NULL, *RZ = rows_d ? rows_d + 2 * W : NULL,
+           *RB = rows_d ? rows_d + 3 * W : NULL, *RP = rows_d ? rows_d + 4 * W : NULL,
+           *RF = rows_d ? rows_d + 5 * W : NULL;
     Probe *probes = malloc((size_t)(W > 0 ? W : 1) * sizeof(Probe));
-    if (!start || !list || !fillp || !hits || !probes) {
+    if (!start || !list || !fillp || !hits || !probes || !rows_d) {
+        free(rows_d);
         free(start);
         free(list);
         free(fillp);
@@ -375,45 +417,82 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
         double b = (row - ppy) / focal;
         const int64_t *trow = start + (row / TILE) * ntx;
         int64_t nh = 0;
-        for (Py_ssize_t col = 0; col < W; col++) {
-            Py_ssize_t idx = row * W + col;
-            int64_t skip = -1;
-            if (have_ex) {
-                if (ex[idx] < -1) { /* not asked for */
-                    prim[idx] = -1;
-                    dep[idx] = NAN;
-                    rad[idx] = NAN;
+        if (!have_ex) {
+            /* the whole row: its rays, then each tile's primitives over the tile's pixels */
+            for (Py_ssize_t col = 0; col < W; col++) {
+                double a = (col - ppx) / focal;
+                RX[col] = fw[0] + a * rt[0] + b * dn[0];
+                RY[col] = fw[1] + a * rt[1] + b * dn[1];
+                RZ[col] = fw[2] + a * rt[2] + b * dn[2];
+                RB[col] = INFINITY;
+                RP[col] = -1.0;
+                RF[col] = 0.0;
+            }
+            for (int64_t tx = 0; tx < ntx; tx++) {
+                int64_t c0 = tx * TILE, c1 = c0 + TILE < W ? c0 + TILE : W;
+                for (int64_t li = trow[tx]; li < trow[tx + 1]; li++) {
+                    int64_t i = list[li];
+                    const int64_t *q = bx + 4 * i;
+                    if (row < q[0] || row >= q[1]) continue;
+                    int64_t lo = q[2] > c0 ? q[2] : c0, hi = q[3] < c1 ? q[3] : c1;
+                    if (lo >= hi) continue;
+                    if (i < nb)
+                        span_box(o, RX, RY, RZ, P.boxes + 8 * i, (double)i, lo, hi, RB, RP, RF);
+                    else
+                        span_cyl(o, RX, RY, RZ, P.cyls + 5 * (i - nb), (double)i, lo, hi, RB, RP,
+                                 RF);
+                }
+            }
+            for (Py_ssize_t col = 0; col < W; col++) {
+                Py_ssize_t idx = row * W + col;
+                int64_t bp = (int64_t)RP[col];
+                prim[idx] = (int32_t)bp;
+                dep[idx] = (float)RB[col];
+                if (bp < 0) {
+                    rad[idx] = (float)sky;
                     continue;
                 }
-                skip = ex[idx];
+                double d[3] = {RX[col], RY[col], RZ[col]};
+                geom(&P, o, d, RB[col], bp, (int)RF[col], du, dv, hits + nh);
+                hits[nh++].idx = idx;
             }
+        }
+        for (Py_ssize_t col = 0; col < W && have_ex; col++) {
+            /* pixel by pixel: only the pixels asked for, each leaving one primitive out */
+            Py_ssize_t idx = row * W + col;
+            if (ex[idx] < -1) { /* not asked for */
+                prim[idx] = -1;
+                dep[idx] = NAN;
+                rad[idx] = NAN;
+                continue;
+            }
+            int64_t skip = ex[idx];
             double a = (col - ppx) / focal;
-            double d[3] = {fw[0] + a * rt[0] + b * dn[0], fw[1] + a * rt[1] + b * dn[1],
-                           fw[2] + a * rt[2] + b * dn[2]};
-            double best = INFINITY;
-            int64_t bp = -1;
-            int bf = 0;
-            int64_t t0 = trow[col / TILE], t1 = trow[col / TILE + 1];
-            for (int64_t li = t0; li < t1; li++) {
+            RX[col] = fw[0] + a * rt[0] + b * dn[0];
+            RY[col] = fw[1] + a * rt[1] + b * dn[1];
+            RZ[col] = fw[2] + a * rt[2] + b * dn[2];
+            RB[col] = INFINITY;
+            RP[col] = -1.0;
+            RF[col] = 0.0;
+            for (int64_t li = trow[col / TILE]; li < trow[col / TILE + 1]; li++) {
                 int64_t i = list[li];
                 const int64_t *q = bx + 4 * i;
                 if (row < q[0] || row >= q[1] || col < q[2] || col >= q[3] || i == skip) continue;
-                int f = 0;
-                double t = i < nb ? hit_box(o, d, P.boxes + 8 * i, &f)
-                                  : hit_cyl(o, d, P.cyls + 5 * (i - nb), &f);
-                if (t < best) {
-                    best = t;
-                    bp = i;
-                    bf = f;
-                }
+                if (i < nb)
+                    span_box(o, RX, RY, RZ, P.boxes + 8 * i, (double)i, col, col + 1, RB, RP, RF);
+                else
+                    span_cyl(o, RX, RY, RZ, P.cyls + 5 * (i - nb), (double)i, col, col + 1, RB,
+                             RP, RF);
             }
+            int64_t bp = (int64_t)RP[col];
             prim[idx] = (int32_t)bp;
-            dep[idx] = (float)best;
+            dep[idx] = (float)RB[col];
             if (bp < 0) {
                 rad[idx] = (float)sky;
                 continue;
             }
-            geom(&P, o, d, best, bp, bf, du, dv, hits + nh);
+            double d[3] = {RX[col], RY[col], RZ[col]};
+            geom(&P, o, d, RB[col], bp, (int)RF[col], du, dv, hits + nh);
             hits[nh++].idx = idx;
         }
         axes(hits, nh, P.mat);
@@ -431,6 +510,7 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
         }
     }
     Py_END_ALLOW_THREADS
+    free(rows_d);
     free(start);
     free(list);
     free(fillp);
