@@ -820,13 +820,28 @@ typedef struct {
     Py_ssize_t r0, r1, c0, c1;
 } Rect;
 
+/* Whether the n bytes at p are all 0 (8 at a time). */
+static inline int all_zero(const uint8_t *p, Py_ssize_t n) {
+    uint64_t acc = 0, w;
+    Py_ssize_t i = 0;
+    for (; i + 8 <= n; i += 8) {
+        memcpy(&w, p + i, 8);
+        acc |= w;
+    }
+    for (; i < n; i++) acc |= p[i];
+    return acc == 0;
+}
+
 static int tight_box(const uint8_t *S, Py_ssize_t W, Rect in, Rect *out) {
     Py_ssize_t r0 = -1, r1 = -1, c0 = PY_SSIZE_T_MAX, c1 = -1;
     for (Py_ssize_t r = in.r0; r < in.r1; r++) {
         const uint8_t *row = S + r * W;
         Py_ssize_t a = in.c0, b = in.c1;
+        /* skip zero runs a word at a time from each end */
+        while (a + 8 <= b && all_zero(row + a, 8)) a += 8;
         while (a < b && !row[a]) a++;
         if (a == b) continue;
+        while (b - 8 >= a && all_zero(row + b - 8, 8)) b -= 8;
         while (!row[b - 1]) b--;
         if (r0 < 0) r0 = r;
         r1 = r + 1;
@@ -894,11 +909,7 @@ static PyObject *pieces(PyObject *self, PyObject *args) {
         uint8_t *orow = occ + (r / bsz) * nbx;
         for (Py_ssize_t bx = 0, c = 0; bx < nbx; bx++) {
             Py_ssize_t e = c + bsz < ww ? c + bsz : ww;
-            if (!orow[bx]) {
-                uint8_t any = 0;
-                for (Py_ssize_t q = c; q < e; q++) any |= row[q];
-                orow[bx] = any != 0;
-            }
+            if (!orow[bx]) orow[bx] = !all_zero(row + c, e - c);
             c = e;
         }
     }
