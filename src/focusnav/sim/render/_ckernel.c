@@ -244,16 +244,22 @@ typedef struct {
     double sky;
 } Prims;
 
-/* Surface coordinates, shading and footprint second moments of a hit (the steps of
- * _raycast.radiance_at up to the footprint's axes). */
+/* Surface coordinates and shading of a hit (the steps of _raycast.radiance_at up to the
+ * footprint's axes); its footprint's second moments and axes are in Moments, one array
+ * per quantity (so that the axes' loop vectorises). */
 typedef struct {
-    double aa, bb, cc, su, sv, sh, fmaj, fmin, cos2;
+    double su, sv, sh;
     int64_t pi;
     Py_ssize_t idx;
 } Hit;
 
+typedef struct {
+    double *aa, *bb, *cc, *scale, *fmaj, *fmin, *cos2;
+} Moments;
+
 static inline void geom(const Prims *P, const double *o, const double *d, double t, int64_t pi,
-                        int face, const double *du, const double *dv, Hit *h) {
+                        int face, const double *du, const double *dv, Hit *h,
+                        const Moments *M, int64_t at) {
     double p[3] = {o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
     double n[3] = {0, 0, 0}, tan[3] = {0, 0, 0}, bit[3] = {0, 0, 0};
     double s, v = p[2];
@@ -303,29 +309,40 @@ static inline void geom(const Prims *P, const double *o, const double *d, double
     }
     double scale = P->mat[4 * pi + 2];
     double a0 = jac[0][0], a1 = jac[0][1], b0 = jac[1][0], b1 = jac[1][1];
-    h->aa = a0 * a0 + b0 * b0;
-    h->bb = a0 * a1 + b0 * b1;
-    h->cc = a1 * a1 + b1 * b1;
+    M->aa[at] = a0 * a0 + b0 * b0;
+    M->bb[at] = a0 * a1 + b0 * b1;
+    M->cc[at] = a1 * a1 + b1 * b1;
+    M->scale[at] = scale;
     h->su = s / scale;
     h->sv = v / scale;
     h->sh = 0.8 + 0.2 * n[2] + 0.1 * (0.6 * n[0] + 0.8 * n[1]);
     h->pi = pi;
 }
 
-/* The footprint's axes from its second moments (branch-free: runs vectorised over a row). */
-static void axes(Hit *hs, int64_t n, const double *mat) {
+/* The footprint's axes from its second moments, over a row's hits: three branch-free
+ * loops (the compiler vectorises each; as one loop it did not). */
+static void axes(const Moments *M, int64_t n) {
+    const double *restrict A = M->aa, *restrict B = M->bb, *restrict C = M->cc;
+    const double *restrict S = M->scale;
+    double *restrict FM = M->fmaj, *restrict Fm = M->fmin, *restrict C2 = M->cos2;
     for (int64_t i = 0; i < n; i++) {
-        Hit *h = hs + i;
-        double scale = mat[4 * h->pi + 2];
-        double aa = h->aa, bb = h->bb, cc = h->cc;
+        double aa = A[i], bb = B[i], cc = C[i];
         double half = 0.5 * (aa + cc);
         double root = sqrt(0.25 * (aa - cc) * (aa - cc) + bb * bb);
-        h->fmaj = sqrt(half + root) / scale;
-        double hm = half - root;
-        h->fmin = sqrt(hm > 0 ? hm : 0.0) / scale;
+        FM[i] = sqrt(half + root) / S[i];
+        C2[i] = root; /* for the loops below */
+    }
+    for (int64_t i = 0; i < n; i++) {
+        double root = C2[i], aa = A[i], cc = C[i];
+        double hm = 0.5 * (aa + cc) - root;
+        Fm[i] = sqrt(hm > 0 ? hm : 0.0) / S[i];
+    }
+    for (int64_t i = 0; i < n; i++) {
         /* major-axis direction at half the angle of (aa - cc, 2 bb): plan() takes its
          * double-angle cosine and the sign of bb instead of atan2/cos/sin */
-        h->cos2 = root > 0 ? (aa - cc) / (2.0 * root) : 1.0;
+        double root = C2[i], aa = A[i], cc = C[i];
+        double rq = root > 0 ? root : 1.0;
+        C2[i] = root > 0 ? (aa - cc) / (2.0 * rq) : 1.0;
     }
 }
 
@@ -384,6 +401,12 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
     int32_t *list = start ? malloc((size_t)(total > 0 ? total : 1) * sizeof(int32_t)) : NULL;
     int64_t *fillp = start ? malloc((size_t)nt * sizeof(int64_t)) : NULL;
     Hit *hits = malloc((size_t)(W > 0 ? W : 1) * sizeof(Hit));
+    double *mom = malloc((size_t)(W > 0 ? W : 1) * 7 * sizeof(double));
+    Moments M = {mom, NULL, NULL, NULL, NULL, NULL, NULL};
+    if (mom) {
+        double **f[] = {&M.aa, &M.bb, &M.cc, &M.scale, &M.fmaj, &M.fmin, &M.cos2};
+        for (int q = 0; q < 7; q++) *f[q] = mom + q * (W > 0 ? W : 1);
+    }
     /* one row's rays and nearest hits (the span path) */
     /* (primitive and face as doubles, exact: one vector width for the compiler) */
     double *rows_d = malloc((size_t)(W > 0 ? W : 1) * 6 * sizeof(double));
@@ -391,8 +414,9 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
            *RB = rows_d ? rows_d + 3 * W : NULL, *RP = rows_d ? rows_d + 4 * W : NULL,
            *RF = rows_d ? rows_d + 5 * W : NULL;
     Probe *probes = malloc((size_t)(W > 0 ? W : 1) * sizeof(Probe));
-    if (!start || !list || !fillp || !hits || !probes || !rows_d) {
+    if (!start || !list || !fillp || !hits || !probes || !rows_d || !mom) {
         free(rows_d);
+        free(mom);
         free(start);
         free(list);
         free(fillp);
@@ -453,7 +477,7 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
                     continue;
                 }
                 double d[3] = {RX[col], RY[col], RZ[col]};
-                geom(&P, o, d, RB[col], bp, (int)RF[col], du, dv, hits + nh);
+                geom(&P, o, d, RB[col], bp, (int)RF[col], du, dv, hits + nh, &M, nh);
                 hits[nh++].idx = idx;
             }
         }
@@ -492,13 +516,14 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
                 continue;
             }
             double d[3] = {RX[col], RY[col], RZ[col]};
-            geom(&P, o, d, RB[col], bp, (int)RF[col], du, dv, hits + nh);
+            geom(&P, o, d, RB[col], bp, (int)RF[col], du, dv, hits + nh, &M, nh);
             hits[nh++].idx = idx;
         }
-        axes(hits, nh, P.mat);
+        axes(&M, nh);
         for (int64_t i = 0; i < nh; i++) {
             Hit *h = hits + i;
-            plan(&A, P.tex[h->pi], h->su, h->sv, h->fmaj, h->fmin, h->cos2, h->bb, probes + i);
+            plan(&A, P.tex[h->pi], h->su, h->sv, M.fmaj[i], M.fmin[i], M.cos2[i], M.bb[i],
+                 probes + i);
         }
         for (int64_t i = 0; i < nh; i++) {
             const Hit *h = hits + i;
@@ -511,6 +536,7 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
     }
     Py_END_ALLOW_THREADS
     free(rows_d);
+    free(mom);
     free(start);
     free(list);
     free(fillp);
