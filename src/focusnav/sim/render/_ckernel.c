@@ -621,6 +621,31 @@ static PyObject *layer_weights(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* One row of coverage() and of behind(): restrict arguments and one element width
+ * (int32, float), so that the compiler vectorises them. */
+static void coverage_row(const int32_t *restrict jr, const float *restrict wr,
+                         const float *restrict rr, Py_ssize_t n, int32_t k, float *restrict ar,
+                         float *restrict cr) {
+    for (Py_ssize_t c = 0; c < n; c++) {
+        int32_t j = jr[c];
+        float w = wr[c];
+        float a = j == k ? 1.0f - w : (j == k - 1 ? w : 0.0f);
+        ar[c] = a;
+        cr[c] = a * rr[c];
+    }
+}
+
+static void behind_row(const int32_t *restrict jr, const float *restrict wr,
+                       const uint8_t *restrict mr, Py_ssize_t n, int32_t m,
+                       float *restrict orow) {
+    for (Py_ssize_t c = 0; c < n; c++) {
+        int32_t j = jr[c];
+        float w = wr[c];
+        float v = j >= m ? w + (1.0f - w) : (j == m - 1 ? w : 0.0f);
+        orow[c] = mr[c] ? v : 0.0f;
+    }
+}
+
 /* coverage(j, w, rad, W, r0, r1, c0, c1, k, a_out, c_out): layer k's coverage
  * a = (j == k) (1 - w) + (j == k - 1) w and premultiplied radiance c = a rad on a window. */
 static PyObject *coverage(PyObject *self, PyObject *args) {
@@ -635,18 +660,9 @@ static PyObject *coverage(PyObject *self, PyObject *args) {
     float *A = ba.buf, *C = bc.buf;
     Py_ssize_t ww = c1 - c0;
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t r = r0; r < r1; r++) {
-        const int32_t *jr = J + r * W;
-        const float *wr = Wt + r * W, *rr = R + r * W;
-        float *ar = A + (r - r0) * ww, *cr = C + (r - r0) * ww;
-        for (Py_ssize_t c = c0; c < c1; c++) {
-            int32_t j = jr[c];
-            float w = wr[c];
-            float a = j == k ? 1.0f - w : (j == k - 1 ? w : 0.0f);
-            ar[c - c0] = a;
-            cr[c - c0] = a * rr[c];
-        }
-    }
+    for (Py_ssize_t r = r0; r < r1; r++)
+        coverage_row(J + r * W + c0, Wt + r * W + c0, R + r * W + c0, ww, (int32_t)k,
+                     A + (r - r0) * ww, C + (r - r0) * ww);
     Py_END_ALLOW_THREADS
     RELEASE(&bj, &bw, &br, &ba, &bc);
     Py_RETURN_NONE;
@@ -667,18 +683,9 @@ static PyObject *behind(PyObject *self, PyObject *args) {
     float *O = bo.buf;
     Py_ssize_t ww = c1 - c0;
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t r = r0; r < r1; r++) {
-        const int32_t *jr = J + r * W;
-        const float *wr = Wt + r * W;
-        const uint8_t *mr = M + (r - r0) * ww;
-        float *orow = O + (r - r0) * ww;
-        for (Py_ssize_t c = c0; c < c1; c++) {
-            int32_t j = jr[c];
-            float w = wr[c], v = 0.0f;
-            if (mr[c - c0]) v = j >= m ? w + (1.0f - w) : (j == m - 1 ? w : 0.0f);
-            orow[c - c0] = v;
-        }
-    }
+    for (Py_ssize_t r = r0; r < r1; r++)
+        behind_row(J + r * W + c0, Wt + r * W + c0, M + (r - r0) * ww, ww, (int32_t)m,
+                   O + (r - r0) * ww);
     Py_END_ALLOW_THREADS
     RELEASE(&bj, &bw, &bm, &bo);
     Py_RETURN_NONE;
