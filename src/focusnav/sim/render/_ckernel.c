@@ -691,6 +691,17 @@ static PyObject *behind(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* One row of over() (restrict arguments, so that the compiler vectorises it). */
+static void over_row(const float *restrict src, Py_ssize_t n, float *restrict acr,
+                     float *restrict aar) {
+    for (Py_ssize_t c = 0; c < n; c++) {
+        float cb = src[2 * c], ab = src[2 * c + 1];
+        float t = 1.0f - ab;
+        acr[c] = cb + t * acr[c];
+        aar[c] = ab + t * aar[c];
+    }
+}
+
 /* over(acc_c, acc_a, W, r0, r1, c0, c1, cab, Wf, fr0, fc0): composite a blurred layer
  * (cab: colour and coverage interleaved, Wf pixels wide, the window starting at its
  * (fr0, fc0)) over the accumulators: acc = layer + (1 - coverage) acc. */
@@ -704,16 +715,8 @@ static PyObject *over(PyObject *self, PyObject *args) {
     float *AC = bc.buf, *AA = ba.buf;
     const float *CAB = bcab.buf;
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t r = r0; r < r1; r++) {
-        float *acr = AC + r * W, *aar = AA + r * W;
-        const float *src = CAB + 2 * ((r - r0 + fr0) * Wf + fc0 - c0);
-        for (Py_ssize_t c = c0; c < c1; c++) {
-            float cb = src[2 * c], ab = src[2 * c + 1];
-            float t = 1.0f - ab;
-            acr[c] = cb + t * acr[c];
-            aar[c] = ab + t * aar[c];
-        }
-    }
+    for (Py_ssize_t r = r0; r < r1; r++)
+        over_row(CAB + 2 * ((r - r0 + fr0) * Wf + fc0), c1 - c0, AC + r * W + c0, AA + r * W + c0);
     Py_END_ALLOW_THREADS
     RELEASE(&bc, &ba, &bcab);
     Py_RETURN_NONE;
