@@ -2,9 +2,12 @@
  *
  * The C twin of _raycast.py (cast_pinhole + radiance_at + TextureAtlas.sample): the same
  * arithmetic per pixel, so the two agree to rounding. Speed: primitives are binned into
- * screen tiles; each image row is intersected first, then its hits' footprints, texture
- * plans and fetches run as separate loops so neighbouring pixels' latency chains overlap.
- * Plain C99; buffers arrive through the buffer protocol (C-contiguous, checked in Python).
+ * screen tiles; each image row is intersected first (each tile's primitives over the
+ * tile's pixels, branch-free), then its hits' footprints, texture plans and fetches run as
+ * separate loops so neighbouring pixels' latency chains overlap. Plain C99 (setup.py adds
+ * -fno-math-errno -fno-trapping-math so that the branch-free loops vectorise; the IEEE
+ * results are the same); buffers arrive through the buffer protocol (C-contiguous,
+ * checked in Python).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -407,8 +410,8 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
         double **f[] = {&M.aa, &M.bb, &M.cc, &M.scale, &M.fmaj, &M.fmin, &M.cos2};
         for (int q = 0; q < 7; q++) *f[q] = mom + q * (W > 0 ? W : 1);
     }
-    /* one row's rays and nearest hits (the span path) */
-    /* (primitive and face as doubles, exact: one vector width for the compiler) */
+    /* one row's rays and nearest hits (primitive and face as doubles, exact: one vector
+     * width for the compiler) */
     double *rows_d = malloc((size_t)(W > 0 ? W : 1) * 6 * sizeof(double));
     double *RX = rows_d, *RY = rows_d ? rows_d + W : NULL, *RZ = rows_d ? rows_d + 2 * W : NULL,
            *RB = rows_d ? rows_d + 3 * W : NULL, *RP = rows_d ? rows_d + 4 * W : NULL,

@@ -1,0 +1,41 @@
+"""benchmarks/bench_kernel_ab.py: two builds of the C kernel, timed and compared in one process."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from focusnav.sim.render import _fast
+
+SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "bench_kernel_ab.py"
+
+
+def _module():  # type: ignore[no-untyped-def]
+    spec = importlib.util.spec_from_file_location("bench_kernel_ab", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.skipif(not _fast.available(), reason="C kernel not built")
+def test_a_build_against_itself_gives_the_same_output(capsys: pytest.CaptureFixture[str]) -> None:
+    from focusnav.sim.render import _defocus
+
+    assert _fast._ck is not None
+    imported = (_fast._ck, _defocus._ck)
+    so = str(_fast._ck.__file__)
+    assert _module().main([so, so, "--rounds", "1"]) == 0
+    assert (_fast._ck, _defocus._ck) == imported  # the renderer's own kernel is back
+    out = json.loads(capsys.readouterr().out)
+    assert out["same_output"] is True and out["what"] == "cast"
+    assert math.isfinite(out["after_over_before"]) and out["after_over_before"] > 0
+
+
+def test_a_missing_build_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _module().main(["/nonexistent/before.so", "/nonexistent/after.so"]) == 2
+    assert "no such kernel build" in capsys.readouterr().err
