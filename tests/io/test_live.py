@@ -48,6 +48,23 @@ def no_self_test(tmp_path: Path) -> Path:
     return p
 
 
+@pytest.fixture()
+def no_timing_faults(tmp_path: Path) -> Path:
+    """Safety thresholds for CLI runs on the real clock whose timing is not under test.
+
+    On a loaded machine a sweep's three grabs can spread by most of a second and a frame
+    can be seconds old at the decision, which latches ``desync`` or ``latency`` (rightly,
+    on a robot). Generous watchdogs keep such runs about what they test; the stopping
+    check then needs a slow robot (5 mm/s).
+    """
+    p = tmp_path / "safety_timing.toml"
+    p.write_text(
+        "[safety]\nfloor_self_test = false\nlatency_budget_s = 30.0\nframe_timeout_s = 30.0\n"
+        "sync_slop_s = 30.0\nv_max_m_s = 0.005\n"
+    )
+    return p
+
+
 def test_run_live_paces_and_measures_with_fake_clock(clips: list[Path], no_self_test: Path) -> None:
     clock = FakeClock()
     out = io.StringIO()
@@ -88,6 +105,16 @@ def test_run_live_paces_and_measures_with_fake_clock(clips: list[Path], no_self_
     assert "p50" in report.summary_line() and "0 dropped frames" in report.summary_line()
 
 
+def test_summary_line_names_the_faults_that_latched() -> None:
+    from focusnav.io.loop import LiveReport
+
+    quiet = LiveReport(steps=3, ended="3 cycles done")
+    assert "faults" not in quiet.summary_line()
+    fault = "desync: stamps spread 301.1 ms > slop 120.0 ms"
+    report = LiveReport(steps=3, faults=[fault], ended="3 cycles done")
+    assert report.summary_line().endswith(f"3 cycles done; faults: {fault}")
+
+
 def test_run_live_counts_overruns(clips: list[Path], no_self_test: Path) -> None:
     clock = FakeClock(tick=0.2)  # every clock reading costs 0.2 s: each cycle overruns 0.25 s
     pipeline = make_pipeline(n_cameras=3, safety=no_self_test)
@@ -100,7 +127,7 @@ def test_run_live_counts_overruns(clips: list[Path], no_self_test: Path) -> None
 
 
 def test_live_cli_on_video_cameras(
-    clips: list[Path], no_self_test: Path, capsys: pytest.CaptureFixture[str]
+    clips: list[Path], no_timing_faults: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     cams = ",".join(str(c) for c in clips)
     code = main(
@@ -111,7 +138,9 @@ def test_live_cli_on_video_cameras(
             "--rate",
             "40",
             "--safety",
-            str(no_self_test),
+            str(no_timing_faults),
+            "--slop",
+            "30",  # grab-time pairing is not under test here (a loaded machine)
             "--max-steps",
             "5",
             "--json",
@@ -173,7 +202,7 @@ def test_live_cli_camera_runs_out(
 
 
 def test_live_cli_sweep_reports_motion(
-    tmp_path: Path, no_self_test: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, no_timing_faults: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     base = keyboard(["32", "16", "01"])
     frames = [f for s in noisy_stacks(base, 3, seed=9) for f in s]
@@ -188,7 +217,9 @@ def test_live_cli_sweep_reports_motion(
             "--rate",
             "50",
             "--safety",
-            str(no_self_test),
+            str(no_timing_faults),
+            "--slop",
+            "30",  # the grabs' spread is not under test here (a loaded machine)
             "--max-steps",
             "3",
         ]

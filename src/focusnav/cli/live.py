@@ -17,8 +17,8 @@ Open the cameras, switch autofocus off and set the manual focus where the driver
 through perception, control and the safety monitor at --rate Hz. The safe command goes out
 as one JSON object per line on stdout (default), as UDP datagrams (--udp), and/or into a
 rosbag2 MCAP bag (--bag: images, depth map, /cmd_vel). On exit a zero command (reason
-"shutdown") is sent, and the frame-to-command latency (p50/p99), dropped frames and
-overruns are printed on stderr.
+"shutdown") is sent, and the frame-to-command latency (p50/p99), dropped frames,
+overruns and any faults that latched are printed on stderr.
 
 Rigs: three cameras (--cameras 0,1,2, nearest focus first); one RGB-multiplexed camera
 (--rgb DEV: near in R, medium in G, far in B, the paper's framegrabber); one camera sweeping

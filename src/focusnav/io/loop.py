@@ -328,10 +328,13 @@ class LiveReport:
     def summary_line(self) -> str:
         p50, p99 = self.percentile_ms(50), self.percentile_ms(99)
         lat = "n/a" if p50 is None or p99 is None else f"p50 {p50:.1f} ms, p99 {p99:.1f} ms"
-        return (
+        line = (
             f"{self.steps} cycles, frame-to-command latency {lat}, "
             f"{self.dropped_frames} dropped frames, {self.overruns} overruns; {self.ended}"
         )
+        if self.faults:  # what latched (the exit code says only that something did)
+            line += "; faults: " + "; ".join(self.faults)
+        return line
 
 
 def _stamps_on_clock(source: FrameSource) -> bool:
