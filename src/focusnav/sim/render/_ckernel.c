@@ -444,17 +444,18 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
         double b = (row - ppy) / focal;
         const int64_t *trow = start + (row / TILE) * ntx;
         int64_t nh = 0;
+        /* the row's rays */
+        for (Py_ssize_t col = 0; col < W; col++) {
+            double a = (col - ppx) / focal;
+            RX[col] = fw[0] + a * rt[0] + b * dn[0];
+            RY[col] = fw[1] + a * rt[1] + b * dn[1];
+            RZ[col] = fw[2] + a * rt[2] + b * dn[2];
+            RB[col] = INFINITY;
+            RP[col] = -1.0;
+            RF[col] = 0.0;
+        }
         if (!have_ex) {
-            /* the whole row: its rays, then each tile's primitives over the tile's pixels */
-            for (Py_ssize_t col = 0; col < W; col++) {
-                double a = (col - ppx) / focal;
-                RX[col] = fw[0] + a * rt[0] + b * dn[0];
-                RY[col] = fw[1] + a * rt[1] + b * dn[1];
-                RZ[col] = fw[2] + a * rt[2] + b * dn[2];
-                RB[col] = INFINITY;
-                RP[col] = -1.0;
-                RF[col] = 0.0;
-            }
+            /* each tile's primitives over the tile's pixels */
             for (int64_t tx = 0; tx < ntx; tx++) {
                 int64_t c0 = tx * TILE, c1 = c0 + TILE < W ? c0 + TILE : W;
                 for (int64_t li = trow[tx]; li < trow[tx + 1]; li++) {
@@ -470,46 +471,33 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
                                  RF);
                 }
             }
+        } else {
+            /* pixel by pixel: only the pixels asked for, each leaving one primitive out */
             for (Py_ssize_t col = 0; col < W; col++) {
-                Py_ssize_t idx = row * W + col;
-                int64_t bp = (int64_t)RP[col];
-                prim[idx] = (int32_t)bp;
-                dep[idx] = (float)RB[col];
-                if (bp < 0) {
-                    rad[idx] = (float)sky;
-                    continue;
+                int64_t skip = ex[row * W + col];
+                if (skip < -1) continue; /* not asked for */
+                for (int64_t li = trow[col / TILE]; li < trow[col / TILE + 1]; li++) {
+                    int64_t i = list[li];
+                    const int64_t *q = bx + 4 * i;
+                    if (row < q[0] || row >= q[1] || col < q[2] || col >= q[3] || i == skip)
+                        continue;
+                    if (i < nb)
+                        span_box(o, RX, RY, RZ, P.boxes + 8 * i, (double)i, col, col + 1, RB, RP,
+                                 RF);
+                    else
+                        span_cyl(o, RX, RY, RZ, P.cyls + 5 * (i - nb), (double)i, col, col + 1,
+                                 RB, RP, RF);
                 }
-                double d[3] = {RX[col], RY[col], RZ[col]};
-                geom(&P, o, d, RB[col], bp, (int)RF[col], du, dv, hits + nh, &M, nh);
-                hits[nh++].idx = idx;
             }
         }
-        for (Py_ssize_t col = 0; col < W && have_ex; col++) {
-            /* pixel by pixel: only the pixels asked for, each leaving one primitive out */
+        /* the nearest hits out, and the hit pixels' surface geometry */
+        for (Py_ssize_t col = 0; col < W; col++) {
             Py_ssize_t idx = row * W + col;
-            if (ex[idx] < -1) { /* not asked for */
+            if (have_ex && ex[idx] < -1) {
                 prim[idx] = -1;
                 dep[idx] = NAN;
                 rad[idx] = NAN;
                 continue;
-            }
-            int64_t skip = ex[idx];
-            double a = (col - ppx) / focal;
-            RX[col] = fw[0] + a * rt[0] + b * dn[0];
-            RY[col] = fw[1] + a * rt[1] + b * dn[1];
-            RZ[col] = fw[2] + a * rt[2] + b * dn[2];
-            RB[col] = INFINITY;
-            RP[col] = -1.0;
-            RF[col] = 0.0;
-            for (int64_t li = trow[col / TILE]; li < trow[col / TILE + 1]; li++) {
-                int64_t i = list[li];
-                const int64_t *q = bx + 4 * i;
-                if (row < q[0] || row >= q[1] || col < q[2] || col >= q[3] || i == skip) continue;
-                if (i < nb)
-                    span_box(o, RX, RY, RZ, P.boxes + 8 * i, (double)i, col, col + 1, RB, RP, RF);
-                else
-                    span_cyl(o, RX, RY, RZ, P.cyls + 5 * (i - nb), (double)i, col, col + 1, RB,
-                             RP, RF);
             }
             int64_t bp = (int64_t)RP[col];
             prim[idx] = (int32_t)bp;
