@@ -57,6 +57,20 @@ static inline int64_t wrap(int64_t i, int64_t n) {
 #define HOT_INLINE static inline
 #endif
 
+/* The kernels' entry points are also compiled for AVX2 and chosen at load time (GCC/clang
+ * function multiversioning on x86-64 ELF): twice the vector width for the branch-free
+ * loops. AVX2 without FMA: no contraction, the same IEEE operations in the same order,
+ * so both versions give the same bits (tests/sim/render/test_bench_kernel_ab.py compares
+ * builds). The helpers they call are always inlined, so they are compiled for both. */
+#if defined(__x86_64__) && defined(__ELF__) && defined(__has_attribute)
+#if __has_attribute(target_clones) && !defined(FOCUSNAV_NO_CLONES)
+#define CLONES __attribute__((target_clones("avx2", "default")))
+#endif
+#endif
+#ifndef CLONES
+#define CLONES
+#endif
+
 HOT_INLINE double bilinear(const Atlas *A, int64_t k, double u, double v, int64_t lev) {
     int64_t n = A->size[k * A->maxl + lev];
     int64_t base = A->offset[k * A->maxl + lev];
@@ -161,7 +175,7 @@ static inline double fetch(const Atlas *A, int64_t k, const Probe *pr) {
  * the lower index when the primitives come in index order. The arithmetic of
  * _raycast.py per pixel, branch-free (the compiler may vectorise it); primitive and face
  * are doubles (exact) so that the loop has one element width. */
-static void span_box(const double *o, const double *restrict DX, const double *restrict DY,
+HOT_INLINE void span_box(const double *o, const double *restrict DX, const double *restrict DY,
                      const double *restrict DZ, const double *b, double pi, int64_t c0,
                      int64_t c1, double *restrict best, double *restrict bp,
                      double *restrict bf) {
@@ -204,7 +218,7 @@ static void span_box(const double *o, const double *restrict DX, const double *r
     }
 }
 
-static void span_cyl(const double *o, const double *restrict DX, const double *restrict DY,
+HOT_INLINE void span_cyl(const double *o, const double *restrict DX, const double *restrict DY,
                      const double *restrict DZ, const double *cy, double pi, int64_t c0,
                      int64_t c1, double *restrict best, double *restrict bp,
                      double *restrict bf) {
@@ -324,7 +338,7 @@ static inline void geom(const Prims *P, const double *o, const double *d, double
 
 /* The footprint's axes from its second moments, over a row's hits: three branch-free
  * loops (the compiler vectorises each; as one loop it did not). */
-static void axes(const Moments *M, int64_t n) {
+HOT_INLINE void axes(const Moments *M, int64_t n) {
     const double *restrict A = M->aa, *restrict B = M->bb, *restrict C = M->cc;
     const double *restrict S = M->scale;
     double *restrict FM = M->fmaj, *restrict Fm = M->fmin, *restrict C2 = M->cos2;
@@ -356,7 +370,7 @@ static void axes(const Moments *M, int64_t n) {
  * exclude (int32 H*W): < -1 skips the pixel, otherwise the primitive to leave out.
  * Only the rows row0 <= row < row1 of the (H, W) outputs are written: every row is cast on
  * its own, so a frame cast in bands (one per thread) is the frame cast whole. */
-static PyObject *cast_shade(PyObject *self, PyObject *args) {
+CLONES static PyObject *cast_shade(PyObject *self, PyObject *args) {
     (void)self;
     Py_buffer cam, boxes, cyls, bbox, tex, mat, data, offset, size, nlev, texel, excl;
     Py_buffer orad, odep, oprim;
@@ -556,7 +570,7 @@ static PyObject *cast_shade(PyObject *self, PyObject *args) {
  *               rmin, rmax i32[H], cmin, cmax i32[W]):
  * j = clip(searchsorted(layers, dio, "right") - 1, 0, n - 2), w = clip((dio - layers[j]) /
  * gap, 0, 1) (0 where gap = 0 or n = 1), and j's min and max per row and per column. */
-static PyObject *layer_weights(PyObject *self, PyObject *args) {
+CLONES static PyObject *layer_weights(PyObject *self, PyObject *args) {
     (void)self;
     Py_buffer bd, bl, bj, bw, brn, brx, bcn, bcx;
     Py_ssize_t H, W;
@@ -614,7 +628,7 @@ static PyObject *layer_weights(PyObject *self, PyObject *args) {
 
 /* One row of coverage() and of behind(): restrict arguments and one element width
  * (int32, float), so that the compiler vectorises them. */
-static void coverage_row(const int32_t *restrict jr, const float *restrict wr,
+HOT_INLINE void coverage_row(const int32_t *restrict jr, const float *restrict wr,
                          const float *restrict rr, Py_ssize_t n, int32_t k, float *restrict ar,
                          float *restrict cr) {
     for (Py_ssize_t c = 0; c < n; c++) {
@@ -626,7 +640,7 @@ static void coverage_row(const int32_t *restrict jr, const float *restrict wr,
     }
 }
 
-static void behind_row(const int32_t *restrict jr, const float *restrict wr,
+HOT_INLINE void behind_row(const int32_t *restrict jr, const float *restrict wr,
                        const uint8_t *restrict mr, Py_ssize_t n, int32_t m,
                        float *restrict orow) {
     for (Py_ssize_t c = 0; c < n; c++) {
@@ -639,7 +653,7 @@ static void behind_row(const int32_t *restrict jr, const float *restrict wr,
 
 /* coverage(j, w, rad, W, r0, r1, c0, c1, k, a_out, c_out): layer k's coverage
  * a = (j == k) (1 - w) + (j == k - 1) w and premultiplied radiance c = a rad on a window. */
-static PyObject *coverage(PyObject *self, PyObject *args) {
+CLONES static PyObject *coverage(PyObject *self, PyObject *args) {
     (void)self;
     Py_buffer bj, bw, br, ba, bc;
     Py_ssize_t W, r0, r1, c0, c1, k;
@@ -661,7 +675,7 @@ static PyObject *coverage(PyObject *self, PyObject *args) {
 
 /* behind(j, w, mask, W, r0, r1, c0, c1, m, out): on a window, where mask is set, the
  * coverage of the layers from m on: w + (1 - w) where j >= m, w where j = m - 1, else 0. */
-static PyObject *behind(PyObject *self, PyObject *args) {
+CLONES static PyObject *behind(PyObject *self, PyObject *args) {
     (void)self;
     Py_buffer bj, bw, bm, bo;
     Py_ssize_t W, r0, r1, c0, c1, m;
@@ -683,7 +697,7 @@ static PyObject *behind(PyObject *self, PyObject *args) {
 }
 
 /* One row of over() (restrict arguments, so that the compiler vectorises it). */
-static void over_row(const float *restrict src, Py_ssize_t n, float *restrict acr,
+HOT_INLINE void over_row(const float *restrict src, Py_ssize_t n, float *restrict acr,
                      float *restrict aar) {
     for (Py_ssize_t c = 0; c < n; c++) {
         float cb = src[2 * c], ab = src[2 * c + 1];
@@ -696,7 +710,7 @@ static void over_row(const float *restrict src, Py_ssize_t n, float *restrict ac
 /* over(acc_c, acc_a, W, r0, r1, c0, c1, cab, Wf, fr0, fc0): composite a blurred layer
  * (cab: colour and coverage interleaved, Wf pixels wide, the window starting at its
  * (fr0, fc0)) over the accumulators: acc = layer + (1 - coverage) acc. */
-static PyObject *over(PyObject *self, PyObject *args) {
+CLONES static PyObject *over(PyObject *self, PyObject *args) {
     (void)self;
     Py_buffer bc, ba, bcab;
     Py_ssize_t W, r0, r1, c0, c1, Wf, fr0, fc0;
@@ -716,7 +730,7 @@ static PyObject *over(PyObject *self, PyObject *args) {
 /* dioptre_bins(d f64[N], lo, bin_w, count u8[nb], bmin f64[nb], bmax f64[nb]): the
  * histogram of plan_layers (bin min(int((d - lo) / bin_w), nb - 1)): which bins are
  * occupied and each bin's smallest and largest value. */
-static PyObject *dioptre_bins(PyObject *self, PyObject *args) {
+CLONES static PyObject *dioptre_bins(PyObject *self, PyObject *args) {
     (void)self;
     Py_buffer bd, bo, bn, bx;
     double lo, bw;
@@ -752,7 +766,7 @@ static PyObject *dioptre_bins(PyObject *self, PyObject *args) {
  * time that grows with the runs of 1s per row instead of with the element's area. Each
  * input row is read as runs; an output row marks the runs of the 2R + 1 rows around it,
  * widened by their half-widths, in a difference array. */
-static PyObject *dilate_rows(PyObject *self, PyObject *args) {
+CLONES static PyObject *dilate_rows(PyObject *self, PyObject *args) {
     (void)self;
     Py_buffer bs, bh, bo;
     Py_ssize_t H, W;
@@ -894,7 +908,7 @@ static PyObject *rects_list(const Rect *rs, Py_ssize_t n) {
     return out;
 }
 
-static PyObject *pieces(PyObject *self, PyObject *args) {
+CLONES static PyObject *pieces(PyObject *self, PyObject *args) {
     (void)self;
     Py_buffer bs;
     Py_ssize_t H, W, pad, bsz, pcost;
@@ -997,7 +1011,21 @@ done:
     return result;
 }
 
+/* isa(): the instruction set the multiversioned kernels run with on this CPU. */
+static PyObject *isa(PyObject *self, PyObject *args) {
+    (void)self;
+    (void)args;
+#if defined(__x86_64__) && defined(__ELF__) && defined(__has_attribute)
+#if __has_attribute(target_clones) && !defined(FOCUSNAV_NO_CLONES)
+    __builtin_cpu_init();
+    if (__builtin_cpu_supports("avx2")) return PyUnicode_FromString("avx2");
+#endif
+#endif
+    return PyUnicode_FromString("default");
+}
+
 static PyMethodDef methods[] = {
+    {"isa", isa, METH_NOARGS, "The instruction set of the kernels on this CPU."},
     {"cast_shade", cast_shade, METH_VARARGS, "Ray cast and shade a pinhole camera."},
     {"layer_weights", layer_weights, METH_VARARGS, "Each pixel's layers and weight."},
     {"dioptre_bins", dioptre_bins, METH_VARARGS, "Occupied dioptre bins and their extremes."},

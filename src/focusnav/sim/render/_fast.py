@@ -14,7 +14,7 @@ from focusnav.sim.render._camera import Camera, PackedScene
 from focusnav.sim.render._raycast import screen_boxes
 from focusnav.sim.textures import atlas
 
-__all__ = ["available", "cast_and_shade", "cast_hidden", "cast_rows"]
+__all__ = ["available", "cast_and_shade", "cast_hidden", "cast_rows", "isa"]
 
 _ck: ModuleType | None
 try:
@@ -28,6 +28,15 @@ except ImportError:  # not built: the NumPy path is used (Renderer(backend="c") 
 def available() -> bool:
     """Whether the C kernel is built and importable."""
     return _ck is not None
+
+
+def isa() -> str | None:
+    """The instruction set the C kernel runs with here: ``"avx2"`` or ``"default"``.
+
+    On x86-64 Linux the kernel carries an AVX2 build of its loops beside the baseline one
+    and picks one when it is loaded (same bits either way); ``None`` when not built.
+    """
+    return None if _ck is None else str(_ck.isa())
 
 
 Cast = tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int32]]
