@@ -19,6 +19,10 @@ sensor). A kernel built outside ``pip`` needs the flags of ``setup.py``, e.g.::
     gcc -O3 -std=c99 -fno-math-errno -fno-trapping-math -fPIC -shared \\
         $(python3-config --includes) -I$(python -c "import numpy; print(numpy.get_include())") \\
         src/focusnav/sim/render/_ckernel.c -o /tmp/after.so
+
+On x86-64 Linux a build carries an AVX2 version of its loops beside the baseline one and
+runs the AVX2 one where the CPU has it; add ``-DFOCUSNAV_NO_CLONES`` for a baseline-only
+build (``isa()`` of the loaded kernel says which ran).
 """
 
 from __future__ import annotations
