@@ -59,9 +59,10 @@ static inline int64_t wrap(int64_t i, int64_t n) {
 
 /* The kernels' entry points are also compiled for AVX2 and chosen at load time (GCC/clang
  * function multiversioning on x86-64 ELF): twice the vector width for the branch-free
- * loops. AVX2 without FMA: no contraction, the same IEEE operations in the same order,
- * so both versions give the same bits (tests/sim/render/test_bench_kernel_ab.py compares
- * builds). The helpers they call are always inlined, so they are compiled for both. */
+ * loops. No FMA contraction (ISO C99 turns it off, and the AVX2 target has no FMA): the
+ * same IEEE operations in the same order, so both versions give the same bits
+ * (tests/sim/render/test_kernel_isa.py compares them). The helpers they call are always
+ * inlined, so they are compiled for both. */
 #if defined(__x86_64__) && defined(__ELF__) && defined(__has_attribute)
 #if __has_attribute(target_clones) && !defined(FOCUSNAV_NO_CLONES)
 #define CLONES __attribute__((target_clones("avx2", "default")))
@@ -176,9 +177,9 @@ static inline double fetch(const Atlas *A, int64_t k, const Probe *pr) {
  * _raycast.py per pixel, branch-free (the compiler may vectorise it); primitive and face
  * are doubles (exact) so that the loop has one element width. */
 HOT_INLINE void span_box(const double *o, const double *restrict DX, const double *restrict DY,
-                     const double *restrict DZ, const double *b, double pi, int64_t c0,
-                     int64_t c1, double *restrict best, double *restrict bp,
-                     double *restrict bf) {
+                         const double *restrict DZ, const double *b, double pi, int64_t c0,
+                         int64_t c1, double *restrict best, double *restrict bp,
+                         double *restrict bf) {
     double x = b[0], y = b[1], hx = b[2], hy = b[3], z0 = b[4], z1 = b[5], c = b[6], s = b[7];
     double ox = o[0] - x, oy = o[1] - y;
     double lo0 = c * ox + s * oy, lo1 = -s * ox + c * oy, lo2 = o[2];
@@ -219,9 +220,9 @@ HOT_INLINE void span_box(const double *o, const double *restrict DX, const doubl
 }
 
 HOT_INLINE void span_cyl(const double *o, const double *restrict DX, const double *restrict DY,
-                     const double *restrict DZ, const double *cy, double pi, int64_t c0,
-                     int64_t c1, double *restrict best, double *restrict bp,
-                     double *restrict bf) {
+                         const double *restrict DZ, const double *cy, double pi, int64_t c0,
+                         int64_t c1, double *restrict best, double *restrict bp,
+                         double *restrict bf) {
     double x = cy[0], y = cy[1], r = cy[2], z0 = cy[3], z1 = cy[4];
     double ox = o[0] - x, oy = o[1] - y, oz = o[2];
     double cc = ox * ox + oy * oy - r * r, rr = r * r;
@@ -629,8 +630,8 @@ CLONES static PyObject *layer_weights(PyObject *self, PyObject *args) {
 /* One row of coverage() and of behind(): restrict arguments and one element width
  * (int32, float), so that the compiler vectorises them. */
 HOT_INLINE void coverage_row(const int32_t *restrict jr, const float *restrict wr,
-                         const float *restrict rr, Py_ssize_t n, int32_t k, float *restrict ar,
-                         float *restrict cr) {
+                             const float *restrict rr, Py_ssize_t n, int32_t k,
+                             float *restrict ar, float *restrict cr) {
     for (Py_ssize_t c = 0; c < n; c++) {
         int32_t j = jr[c];
         float w = wr[c];
@@ -641,8 +642,8 @@ HOT_INLINE void coverage_row(const int32_t *restrict jr, const float *restrict w
 }
 
 HOT_INLINE void behind_row(const int32_t *restrict jr, const float *restrict wr,
-                       const uint8_t *restrict mr, Py_ssize_t n, int32_t m,
-                       float *restrict orow) {
+                           const uint8_t *restrict mr, Py_ssize_t n, int32_t m,
+                           float *restrict orow) {
     for (Py_ssize_t c = 0; c < n; c++) {
         int32_t j = jr[c];
         float w = wr[c];
@@ -698,7 +699,7 @@ CLONES static PyObject *behind(PyObject *self, PyObject *args) {
 
 /* One row of over() (restrict arguments, so that the compiler vectorises it). */
 HOT_INLINE void over_row(const float *restrict src, Py_ssize_t n, float *restrict acr,
-                     float *restrict aar) {
+                         float *restrict aar) {
     for (Py_ssize_t c = 0; c < n; c++) {
         float cb = src[2 * c], ab = src[2 * c + 1];
         float t = 1.0f - ab;
