@@ -2,24 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import pytest
+from conftest import load_benchmark
 
 from focusnav.sim.render import _fast
 
-SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "bench_kernel_ab.py"
-
 
 def _module():  # type: ignore[no-untyped-def]
-    spec = importlib.util.spec_from_file_location("bench_kernel_ab", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("bench_kernel_ab")
 
 
 @pytest.mark.skipif(not _fast.available(), reason="C kernel not built")

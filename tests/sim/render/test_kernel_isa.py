@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shutil
 import subprocess
@@ -11,20 +10,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_benchmark
 
 from focusnav.sim.render import _fast
 
-ROOT = Path(__file__).resolve().parents[3]
-SOURCE = ROOT / "src" / "focusnav" / "sim" / "render" / "_ckernel.c"
-SCRIPT = ROOT / "benchmarks" / "bench_kernel_ab.py"
-
-
-def _bench():  # type: ignore[no-untyped-def]
-    spec = importlib.util.spec_from_file_location("bench_kernel_ab", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+SOURCE = Path(__file__).resolve().parents[3] / "src" / "focusnav" / "sim" / "render" / "_ckernel.c"
 
 
 @pytest.mark.skipif(not _fast.available(), reason="C kernel not built")
@@ -48,7 +38,7 @@ def test_the_avx2_build_renders_the_baseline_builds_frames(
         check=True,
         capture_output=True,
     )
-    bench = _bench()
+    bench = load_benchmark("bench_kernel_ab")
     assert bench.load_kernel(baseline).isa() == "default"
     assert _fast._ck is not None
     installed = str(_fast._ck.__file__)

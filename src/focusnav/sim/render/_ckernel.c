@@ -65,6 +65,7 @@ static inline int64_t wrap(int64_t i, int64_t n) {
  * inlined, so they are compiled for both. */
 #if defined(__x86_64__) && defined(__ELF__) && defined(__has_attribute)
 #if __has_attribute(target_clones) && !defined(FOCUSNAV_NO_CLONES)
+#define HAVE_CLONES 1
 #define CLONES __attribute__((target_clones("avx2", "default")))
 #endif
 #endif
@@ -1016,11 +1017,9 @@ done:
 static PyObject *isa(PyObject *self, PyObject *args) {
     (void)self;
     (void)args;
-#if defined(__x86_64__) && defined(__ELF__) && defined(__has_attribute)
-#if __has_attribute(target_clones) && !defined(FOCUSNAV_NO_CLONES)
+#ifdef HAVE_CLONES
     __builtin_cpu_init();
     if (__builtin_cpu_supports("avx2")) return PyUnicode_FromString("avx2");
-#endif
 #endif
     return PyUnicode_FromString("default");
 }
