@@ -2,11 +2,11 @@
 
 For a change to ``src/focusnav/sim/render/_ckernel.c`` that must keep every frame the same:
 build the kernel before and after the change into two files, then load both here (as two
-copies of ``focusnav.sim.render._ckernel``) and render the benchmark scene of
-``focusnav bench`` with each, alternating, on one thread. It prints the median time of
-each and their ratio, and whether the two gave the same arrays bit for bit (a SHA-256 of
-every output). Alternating in one process cancels most of the drift of a shared machine,
-which moves whole runs by 10 % or more.
+copies of ``focusnav.sim.render._ckernel``, each under a name of its own) and render the
+benchmark scene of ``focusnav bench`` with each, alternating, on one thread. It prints the
+median time of each and their ratio, whether the two gave the same arrays bit for bit (a
+SHA-256 of every output), and which instruction set each ran. Alternating in one process
+cancels most of the drift of a shared machine, which moves whole runs by 10 % or more.
 
 Usage::
 
@@ -22,7 +22,8 @@ sensor). A kernel built outside ``pip`` needs the flags of ``setup.py``, e.g.::
 
 On x86-64 Linux a build carries an AVX2 version of its loops beside the baseline one and
 runs the AVX2 one where the CPU has it; add ``-DFOCUSNAV_NO_CLONES`` for a baseline-only
-build (``isa()`` of the loaded kernel says which ran).
+build (``isa()`` of the loaded kernel says which ran; the output's ``before_isa`` and
+``after_isa``).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import argparse
 import hashlib
 import importlib.machinery
 import importlib.util
+import itertools
 import json
 import os
 import statistics
@@ -48,19 +50,27 @@ from focusnav.sim.render import _defocus, _fast
 from focusnav.sim.render._bench import bench_scene
 from focusnav.sim.render._renderer import Renderer, pack_scene
 
-_NAME = "focusnav.sim.render._ckernel"
+_loaded = itertools.count()
 
 
 def load_kernel(path: Path) -> ModuleType:
-    """A copy of the C kernel from the shared library ``path``."""
+    """A copy of the C kernel from the shared library ``path``.
+
+    Each copy is loaded under a name of its own (ending in ``._ckernel``, for the init
+    function): CPython keeps a single-phase extension by file and name and, asked for the
+    same name again, fills the module already in ``sys.modules`` under it, so two builds
+    loaded under the renderer's name would both end up the one loaded last.
+    """
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such kernel build")
-    loader = importlib.machinery.ExtensionFileLoader(_NAME, str(path))
-    spec = importlib.util.spec_from_file_location(_NAME, str(path), loader=loader)
+    name = f"_bench_kernel_ab_{next(_loaded)}._ckernel"
+    loader = importlib.machinery.ExtensionFileLoader(name, str(path))
+    spec = importlib.util.spec_from_file_location(name, str(path), loader=loader)
     if spec is None:
         raise ImportError(f"{path}: not a loadable extension module")
     mod = importlib.util.module_from_spec(spec)
     loader.exec_module(mod)
+    sys.modules.pop(name, None)
     return mod
 
 
@@ -107,6 +117,8 @@ def compare(before: ModuleType, after: ModuleType, what: str, rounds: int) -> di
         "after_ms": round(b, 2),
         "after_over_before": round(b / a, 3),
         "same_output": digests[0] == digests[1],
+        "before_isa": str(before.isa()),
+        "after_isa": str(after.isa()),
         "load_average": round(os.getloadavg()[0], 2),
     }
 

@@ -168,6 +168,136 @@ static inline double fetch(const Atlas *A, int64_t k, const Probe *pr) {
     return out;
 }
 
+/* fetch() for four pixels at once in AVX2 (one pixel per lane): the same double operations
+ * in the same order, without FMA (separate multiplies and adds), so the same bits. The
+ * probes run to the largest count of the four, each lane adding only its own; the second
+ * mip level is fetched when any lane needs it and blended in where it does. Texel indices
+ * are 32-bit and the tiles powers of two (fetch4_ok checks the atlas); coordinates beyond
+ * 2**30 texels, or NaN, send the four pixels to fetch(). Returns 0 when it did not fetch. */
+#ifdef HAVE_CLONES
+#include <immintrin.h>
+#define HAVE_FETCH4 1
+static int CPU_AVX2 = 0;
+
+__attribute__((target("avx2"))) static inline __m256d bilinear4(const float *data, __m256d u,
+                                                                  __m256d v, __m256d scale,
+                                                                  __m128i base, __m128i n,
+                                                                  __m256d *bad) {
+    const __m256d half = _mm256_set1_pd(0.5), lim = _mm256_set1_pd(1073741824.0);
+    const __m256d absm = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffffLL));
+    __m256d x = _mm256_sub_pd(_mm256_mul_pd(u, scale), half);
+    __m256d y = _mm256_sub_pd(_mm256_mul_pd(v, scale), half);
+    /* out of range: flagged (the masked indices below stay inside the tile regardless) */
+    __m256d ox = _mm256_cmp_pd(_mm256_and_pd(x, absm), lim, _CMP_NLT_UQ);
+    __m256d oy = _mm256_cmp_pd(_mm256_and_pd(y, absm), lim, _CMP_NLT_UQ);
+    *bad = _mm256_or_pd(*bad, _mm256_or_pd(ox, oy));
+    __m256d x0 = _mm256_floor_pd(x), y0 = _mm256_floor_pd(y);
+    __m256d fx = _mm256_sub_pd(x, x0), fy = _mm256_sub_pd(y, y0);
+    const __m128i one = _mm_set1_epi32(1);
+    __m128i mk = _mm_sub_epi32(n, one);
+    __m128i xi32 = _mm256_cvtpd_epi32(x0), yi32 = _mm256_cvtpd_epi32(y0);
+    __m128i xi = _mm_and_si128(xi32, mk), xj = _mm_and_si128(_mm_add_epi32(xi32, one), mk);
+    __m128i yi = _mm_add_epi32(base, _mm_mullo_epi32(_mm_and_si128(yi32, mk), n));
+    __m128i yj32 = _mm_and_si128(_mm_add_epi32(yi32, one), mk);
+    __m128i yj = _mm_add_epi32(base, _mm_mullo_epi32(yj32, n));
+    int32_t i00[4], i01[4], i10[4], i11[4];
+    _mm_storeu_si128((__m128i *)i00, _mm_add_epi32(yi, xi));
+    _mm_storeu_si128((__m128i *)i10, _mm_add_epi32(yj, xi));
+    __m256d v00, v01, v10, v11;
+    if (_mm_movemask_epi8(_mm_cmpeq_epi32(xi, mk)) == 0) {
+        /* no lane wraps in x: each row's two texels are adjacent, read as one pair */
+#define PAIRS(ix, lo, hi)                                                                    \
+    do {                                                                                     \
+        __m128 qa = _mm_loadh_pi(_mm_loadl_pi(_mm_setzero_ps(), (const __m64 *)(data + ix[0])), \
+                                 (const __m64 *)(data + ix[1]));                             \
+        __m128 qb = _mm_loadh_pi(_mm_loadl_pi(_mm_setzero_ps(), (const __m64 *)(data + ix[2])), \
+                                 (const __m64 *)(data + ix[3]));                             \
+        lo = _mm256_cvtps_pd(_mm_shuffle_ps(qa, qb, _MM_SHUFFLE(2, 0, 2, 0)));               \
+        hi = _mm256_cvtps_pd(_mm_shuffle_ps(qa, qb, _MM_SHUFFLE(3, 1, 3, 1)));               \
+    } while (0)
+        PAIRS(i00, v00, v01);
+        PAIRS(i10, v10, v11);
+#undef PAIRS
+    } else {
+        _mm_storeu_si128((__m128i *)i01, _mm_add_epi32(yi, xj));
+        _mm_storeu_si128((__m128i *)i11, _mm_add_epi32(yj, xj));
+#define LD4(ix) _mm256_cvtps_pd(_mm_setr_ps(data[ix[0]], data[ix[1]], data[ix[2]], data[ix[3]]))
+        v00 = LD4(i00), v01 = LD4(i01), v10 = LD4(i10), v11 = LD4(i11);
+#undef LD4
+    }
+    __m256d top = _mm256_add_pd(v00, _mm256_mul_pd(fx, _mm256_sub_pd(v01, v00)));
+    __m256d bot = _mm256_add_pd(v10, _mm256_mul_pd(fx, _mm256_sub_pd(v11, v10)));
+    return _mm256_add_pd(top, _mm256_mul_pd(fy, _mm256_sub_pd(bot, top)));
+}
+
+#define SET4(f) _mm256_set_pd(pr[3].f, pr[2].f, pr[1].f, pr[0].f)
+__attribute__((target("avx2"))) static int fetch4(const Atlas *A, const int64_t *k,
+                                                  const Probe *pr, double *out) {
+    int maxn = 0, anytwo = 0, anyconst = 0;
+    for (int l = 0; l < 4; l++) {
+        if (pr[l].n > maxn) maxn = pr[l].n;
+        anytwo |= pr[l].two;
+        anyconst |= pr[l].n == 0;
+    }
+    if (anyconst) return 0; /* a constant texture among them: fetch() */
+    int64_t r[4] = {k[0] * A->maxl, k[1] * A->maxl, k[2] * A->maxl, k[3] * A->maxl};
+    const __m256d zero = _mm256_setzero_pd();
+    __m256d vu = SET4(u), vv = SET4(v), vmaj = SET4(maj), vax = SET4(ax), vay = SET4(ay);
+    __m256d vfl = SET4(fl), vns = SET4(ns);
+    /* per lane: a mip level's 2**-l, first texel and tile size */
+#define LEV4(T, f, l) T(f[r[3] + pr[3].l], f[r[2] + pr[2].l], f[r[1] + pr[1].l], f[r[0] + pr[0].l])
+#define SCALE4(x3, x2, x1, x0) _mm256_set_pd(INV_POW2[x3], INV_POW2[x2], INV_POW2[x1], INV_POW2[x0])
+#define INT4(x3, x2, x1, x0) \
+    _mm_set_epi32((int32_t)(x3), (int32_t)(x2), (int32_t)(x1), (int32_t)(x0))
+    __m256d s0 = SCALE4(pr[3].l0, pr[2].l0, pr[1].l0, pr[0].l0);
+    __m256d s1 = SCALE4(pr[3].l1, pr[2].l1, pr[1].l1, pr[0].l1);
+    __m128i vb0 = LEV4(INT4, A->offset, l0), vn0 = LEV4(INT4, A->size, l0);
+    __m128i vb1 = LEV4(INT4, A->offset, l1), vn1 = LEV4(INT4, A->size, l1);
+#undef LEV4
+#undef SCALE4
+    /* a / ns is a * (1 / ns) exactly when ns is a power of two (as fetch()) */
+    __m256d vinv = _mm256_div_pd(_mm256_set1_pd(1.0), vns);
+    __m128i vnp = INT4(pr[3].n, pr[2].n, pr[1].n, pr[0].n);
+    __m256d muse = _mm256_castsi256_pd(_mm256_cvtepi32_epi64(
+        _mm_xor_si128(_mm_cmpeq_epi32(vnp, _mm_set1_epi32(3)), _mm_set1_epi32(-1))));
+    __m256d mtwo = _mm256_castsi256_pd(
+        _mm256_cvtepi32_epi64(INT4(-pr[3].two, -pr[2].two, -pr[1].two, -pr[0].two)));
+#undef INT4
+    __m256d acc = zero, bad = zero;
+    for (int j = 0; j < maxn; j++) {
+        __m256d offs = _mm256_set_pd(PROBE_OFF[pr[3].n][j], PROBE_OFF[pr[2].n][j],
+                                     PROBE_OFF[pr[1].n][j], PROBE_OFF[pr[0].n][j]);
+        __m256d live = _mm256_castsi256_pd(
+            _mm256_cvtepi32_epi64(_mm_cmpgt_epi32(vnp, _mm_set1_epi32(j))));
+        __m256d off = _mm256_mul_pd(offs, vmaj);
+        __m256d uu = _mm256_add_pd(vu, _mm256_mul_pd(off, vax));
+        __m256d vv2 = _mm256_add_pd(vv, _mm256_mul_pd(off, vay));
+        __m256d a = bilinear4(A->data, uu, vv2, s0, vb0, vn0, &bad);
+        if (anytwo) {
+            __m256d b = bilinear4(A->data, uu, vv2, s1, vb1, vn1, &bad);
+            __m256d ab = _mm256_add_pd(a, _mm256_mul_pd(vfl, _mm256_sub_pd(b, a)));
+            a = _mm256_blendv_pd(a, ab, mtwo);
+        }
+        __m256d term = _mm256_blendv_pd(_mm256_div_pd(a, vns), _mm256_mul_pd(a, vinv), muse);
+        acc = _mm256_blendv_pd(acc, _mm256_add_pd(acc, term), live);
+    }
+    if (_mm256_movemask_pd(bad) != 0) return 0;
+    _mm256_storeu_pd(out, acc);
+    return 1;
+}
+#undef SET4
+
+/* fetch4's preconditions on the atlas: 32-bit texel indices and power-of-two tiles. */
+static int fetch4_ok(const Atlas *A, Py_ssize_t n_data, Py_ssize_t n_tex) {
+    if (!CPU_AVX2 || n_data >= ((Py_ssize_t)1 << 31)) return 0;
+    for (Py_ssize_t i = 0; i < n_tex * A->maxl; i++) {
+        int64_t n = A->size[i];
+        if (n != 0 && (n & (n - 1)) != 0) return 0;
+    }
+    return 1;
+}
+#endif
+
 /* Ray-primitive hits over the pixels [c0, c1) of a row (rays from o along DX, DY, DZ): a
  * box (x, y, half sizes, z0, z1, cos and sin of its yaw) by the slab test in its own
  * frame, face 2 axis + (ray going down that axis); a vertical cylinder (x, y, r, z0, z1)
@@ -433,7 +563,9 @@ CLONES static PyObject *cast_shade(PyObject *self, PyObject *args) {
            *RB = rows_d ? rows_d + 3 * W : NULL, *RP = rows_d ? rows_d + 4 * W : NULL,
            *RF = rows_d ? rows_d + 5 * W : NULL;
     Probe *probes = malloc((size_t)(W > 0 ? W : 1) * sizeof(Probe));
-    if (!start || !list || !fillp || !hits || !probes || !rows_d || !mom) {
+    double *mods = malloc((size_t)(W > 0 ? W : 1) * sizeof(double)); /* the fetched texels */
+    if (!start || !list || !fillp || !hits || !probes || !rows_d || !mom || !mods) {
+        free(mods);
         free(rows_d);
         free(mom);
         free(start);
@@ -455,6 +587,11 @@ CLONES static PyObject *cast_shade(PyObject *self, PyObject *args) {
             for (int64_t tx = q[2] / TILE; tx <= (q[3] - 1) / TILE; tx++)
                 list[fillp[ty * ntx + tx]++] = (int32_t)i;
     }
+    int use4 = 0;
+#ifdef HAVE_FETCH4
+    use4 = fetch4_ok(&A, data.len / (Py_ssize_t)sizeof(float), nlev.len / (Py_ssize_t)8);
+#endif
+    (void)use4;
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t row = row0; row < row1; row++) {
         double b = (row - ppy) / focal;
@@ -532,16 +669,28 @@ CLONES static PyObject *cast_shade(PyObject *self, PyObject *args) {
             plan(&A, P.tex[h->pi], h->su, h->sv, M.fmaj[i], M.fmin[i], M.cos2[i], M.bb[i],
                  probes + i);
         }
+        int64_t i4 = 0;
+#ifdef HAVE_FETCH4
+        if (use4)
+            for (; i4 + 4 <= nh; i4 += 4) {
+                int64_t kk[4];
+                for (int l = 0; l < 4; l++) kk[l] = P.tex[hits[i4 + l].pi];
+                if (!fetch4(&A, kk, probes + i4, mods + i4))
+                    for (int l = 0; l < 4; l++) mods[i4 + l] = fetch(&A, kk[l], probes + i4 + l);
+            }
+#endif
+        for (int64_t i = i4; i < nh; i++) mods[i] = fetch(&A, P.tex[hits[i].pi], probes + i);
         for (int64_t i = 0; i < nh; i++) {
             const Hit *h = hits + i;
             const double *m = P.mat + 4 * h->pi;
-            double mod = fetch(&A, P.tex[h->pi], probes + i);
+            double mod = mods[i];
             double refl = 1.0 + m[1] * mod;
             refl = m[0] * (refl > 0.02 ? refl : 0.02);
             rad[h->idx] = (float)(m[3] * h->sh * refl);
         }
     }
     Py_END_ALLOW_THREADS
+    free(mods);
     free(rows_d);
     free(mom);
     free(start);
@@ -1041,5 +1190,9 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ckernel",
 
 PyMODINIT_FUNC PyInit__ckernel(void) {
     init_tables();
+#ifdef HAVE_FETCH4
+    __builtin_cpu_init();
+    CPU_AVX2 = __builtin_cpu_supports("avx2");
+#endif
     return PyModule_Create(&module);
 }
