@@ -20,7 +20,7 @@ import numpy as np
 
 from focusnav.rig import Rig
 from focusnav.sim.primitives import Box, Cylinder, Material, Scene
-from focusnav.sim.render import _fast
+from focusnav.sim.render import _fast, _malloc
 from focusnav.sim.render._reference import reference_render
 from focusnav.sim.render._renderer import Renderer
 from focusnav.sim.scenarios import DEFAULT_SCENARIO
@@ -109,8 +109,10 @@ def render_bench(quick: bool = False) -> dict[str, Any]:
         closed-loop cycle of ``focusnav sim``: render, pipeline step, physics; see
         :func:`_step_ms`), ``step_scenario``, ``step_cycles``, ``load_average`` (1-minute,
         at the end), ``render_backend``, ``render_kernel_isa`` (``"avx2"``, ``"default"``,
-        or ``None`` without the C kernel), ``render_error_rms`` (largest over the cameras,
-        on [0, 1] radiance, 32x48 crops across the near box's outline),
+        or ``None`` without the C kernel), ``render_malloc_tuned`` (whether glibc's malloc
+        keeps freed memory for reuse: see ``focusnav.sim.render._malloc``),
+        ``render_error_rms`` (largest over the cameras, on [0, 1] radiance, 32x48 crops
+        across the near box's outline),
         ``render_error_sharpness`` (largest relative SAD difference of those crops),
         ``render_reference_samples``.
     """
@@ -162,6 +164,7 @@ def render_bench(quick: bool = False) -> dict[str, Any]:
         "load_average": round(os.getloadavg()[0], 2),
         "render_backend": fast.backend,
         "render_kernel_isa": _fast.isa(),
+        "render_malloc_tuned": _malloc.keep_freed_memory(),
         "render_error_rms": round(max(rms), 5),
         "render_error_sharpness": round(max(sharp), 4),
         "render_reference_samples": samples,

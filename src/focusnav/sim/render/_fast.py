@@ -122,11 +122,17 @@ def cast_rows(cam: Camera, packed: PackedScene, out: Cast, rows: tuple[int, int]
 
 def cast_hidden(
     cam: Camera, packed: PackedScene, prim: NDArray[np.int32], mask: NDArray[np.bool_]
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Radiance and depth of the surface behind the visible one at ``mask`` (NaN elsewhere)."""
-    exclude = np.where(mask & (prim >= 0), prim, -2).astype(np.int32)
+) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+    """Radiance and dioptre (``1 / depth``, 0 for the sky) of the surface behind the visible
+    one at ``mask``, NaN elsewhere: the values of ``_raycast.cast_hidden`` as
+    ``Renderer.cast_hidden`` returns them (float32 radiance, float64 dioptre)."""
+    exclude = np.where(mask & (prim >= 0), prim, np.int32(-2)).astype(np.int32, copy=False)
     rad, dep, _ = _run(cam, packed, exclude)
     keep = exclude >= 0
-    rad2 = np.where(keep, rad.astype(np.float64), np.nan)
-    dep2 = np.where(keep, dep.astype(np.float64), np.nan)
-    return rad2, dep2
+    rad2 = np.full(rad.shape, np.nan, dtype=np.float32)
+    np.copyto(rad2, rad, where=keep)
+    dio2 = np.full(dep.shape, np.nan, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        np.divide(1.0, dep, out=dio2, where=keep, dtype=np.float64)
+    dio2[keep & np.isinf(dep)] = 0.0
+    return rad2, dio2

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from focusnav._util import ConfigError, did_you_mean
 from focusnav.rig import Rig
 from focusnav.sim.primitives import Scene
-from focusnav.sim.render import _defocus, _raycast
+from focusnav.sim.render import _defocus, _malloc, _raycast
 from focusnav.sim.render._camera import Camera, PackedScene, cameras, pack_scene
 from focusnav.sim.sensor import SensorModel
 from focusnav.sim.textures import atlas
@@ -147,6 +147,13 @@ class Renderer:
         only the sensor noise anew, as a robot standing still in a still scene sees the
         same picture with new noise. The images are the ones rendering afresh would give,
         bit for bit (tests); it only saves the time. Benchmarks turn it off.
+
+    Notes
+    -----
+    The first renderer of a process sets glibc's malloc to keep freed memory for reuse
+    (up to 256 MB at the heap's top; ``FOCUSNAV_MALLOC_TUNING=0`` opts out): a frame's
+    hundreds of large temporaries then no longer fault their pages in anew, which took an
+    eighth of the render. See ``focusnav.sim.render._malloc``.
     """
 
     def __init__(
@@ -208,6 +215,7 @@ class Renderer:
             self.backend = "numpy"
         self.reuse_static = bool(reuse_static)
         self._last: tuple[tuple[Any, ...], tuple[Any, Any, Any]] | None = None
+        _malloc.keep_freed_memory()  # a frame's temporaries reused, not faulted in anew
 
     # ------------------------------------------------------------------ helpers
     def _focus(self, focus_m: Sequence[float] | None) -> tuple[float, ...]:
@@ -330,9 +338,8 @@ class Renderer:
         if self.backend == "c":
             from focusnav.sim.render import _fast
 
-            rad2, dep2 = _fast.cast_hidden(cam, packed, prim, mask)
-        else:
-            rad2, dep2 = _raycast.cast_hidden(cam, packed, prim, mask)
+            return _fast.cast_hidden(cam, packed, prim, mask)  # the same values, fewer passes
+        rad2, dep2 = _raycast.cast_hidden(cam, packed, prim, mask)
         with np.errstate(divide="ignore", invalid="ignore"):
             dio2 = np.where(np.isinf(dep2), 0.0, 1.0 / dep2)
         return rad2.astype(np.float32), dio2
@@ -390,12 +397,12 @@ class Renderer:
             # every camera's arrays are its own: the threads share only read-only inputs
             cam_m = cams[i]
             r_i, d_i, p_i = casts[i] if casts[i] is not None else self.cast(cam_m, packed)
-            with np.errstate(divide="ignore"):
-                dio = np.where(np.isinf(d_i), 0.0, 1.0 / d_i.astype(np.float64))
+            dio = np.divide(1.0, d_i, dtype=np.float64)  # 1 / depth, 0 for the sky
+            dio[np.isinf(d_i)] = 0.0
             optics = self.optics(i, focus[i])
             # nearer than the MAX_BLUR_PX distance: blurred as at that distance
             dio_cap = optics.focus_dioptre + MAX_BLUR_PX / optics.slope_px
-            dio = np.minimum(dio, dio_cap)
+            np.minimum(dio, dio_cap, out=dio)
             hidden = None
             if self.fill:
                 mask = _defocus.hidden_candidates(dio, optics, step_px=self.step_px)
