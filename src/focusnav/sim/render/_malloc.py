@@ -4,10 +4,12 @@ A frame of the renderer allocates and frees hundreds of arrays of 1-3 MB (a 664x
 float64 image is 2.7 MB). glibc serves blocks above its mmap threshold with fresh pages
 from the kernel and returns them on free, and trims the top of the heap whenever more
 than its trim threshold is free there; either way the next frame's arrays fault their
-pages in again, zeroed by the kernel. On this project's machine that was ~12,500 page
-faults and ~30 ms of system time per three-camera frame (an eighth of the render). With
-both thresholds fixed above a frame's working set, freed blocks stay in the heap and are
-reused: no faults, and the same arithmetic, so the same images.
+pages in again, zeroed by the kernel. Rendering on the main thread, on this project's
+machine, that was ~12,500 page faults and ~30 ms of system time per three-camera frame
+(an eighth of the render). With both thresholds fixed above a frame's working set, freed
+blocks stay in the heap and are reused: no faults, and the same arithmetic, so the same
+images. (Other threads allocate from per-thread arenas, which fault far less; there it
+changes little.)
 
 The setting is process-wide and one-way (memory freed by the process is then kept, up to
 the trim threshold, until it exits), so :class:`~focusnav.sim.render.Renderer` applies it
@@ -18,10 +20,10 @@ as it is. Elsewhere than glibc (macOS, Windows, musl) it does nothing.
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import platform
 import sys
-import threading
 
 __all__ = ["MMAP_THRESHOLD", "TRIM_THRESHOLD", "keep_freed_memory"]
 
@@ -35,10 +37,8 @@ TRIM_THRESHOLD = 256 << 20
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
 
-_lock = threading.Lock()
-_state: list[bool] = []  # [applied], once decided
 
-
+@functools.cache
 def keep_freed_memory() -> bool:
     """Set glibc's malloc to keep freed memory for reuse (once per process).
 
@@ -46,10 +46,7 @@ def keep_freed_memory() -> bool:
     when the allocator is left alone: not glibc, ``FOCUSNAV_MALLOC_TUNING=0``, or
     ``mallopt`` refused.
     """
-    with _lock:
-        if not _state:
-            _state.append(_apply())
-        return _state[0]
+    return _apply()
 
 
 def _apply() -> bool:
