@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from PIL import Image
 
@@ -81,6 +82,20 @@ def test_sim_bad_input_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert "did you mean 'pitch_deg'" in capsys.readouterr().err
     assert main(["sim", "doorway", "--set", "novalue"]) == 2
     assert main(["sim", "doorway", "--duration", "-1"]) == 2
+
+
+def test_render_of_a_world_without_people_skips_the_walk(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # nobody to move: a moment a billion seconds in is the start's picture, at once
+    # (the people of other worlds walk there step by step, with a progress bar)
+    for t in ("0", "1e9"):
+        assert main(["render", "empty-floor", "--t", t, *SMALL, "--out", str(tmp_path / t)]) == 0
+    capsys.readouterr()
+    for i in range(3):
+        with Image.open(tmp_path / "0" / f"camera_{i}.png") as a:
+            with Image.open(tmp_path / "1e9" / f"camera_{i}.png") as b:
+                assert np.array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_render_writes_cameras_and_prints_labels(

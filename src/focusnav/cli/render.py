@@ -34,7 +34,8 @@ def register(subparsers: Any) -> None:
         type=float,
         default=0.0,
         metavar="SECONDS",
-        help="moment of the episode for the people (default 0)",
+        help="moment of the episode for the people (default 0; they walk there at the "
+        "simulator's rate, with a progress bar)",
     )
     p.add_argument("--pose", metavar="X,Y,YAW_DEG", help="robot pose (default: the start pose)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="episode seed (default 0)")
@@ -80,8 +81,23 @@ def run(args: argparse.Namespace) -> int:
     people_ss, render_ss, _ = np.random.SeedSequence(args.seed).spawn(3)
     crowd = Crowd(world, rng=np.random.default_rng(people_ss))
     dt = sc.robot.cycle_s / sc.robot.substeps
-    for k in range(round(args.t / dt)):
-        crowd.step((k + 1) * dt, dt, x, y, yaw, sc.robot.radius_m)
+    steps = round(args.t / dt) if crowd.people or crowd.rings else 0  # else nobody moves
+    if steps:
+        from tqdm import tqdm
+
+        # the people walk there at the simulator's rate: a long --t takes a while
+        with tqdm(
+            total=steps,
+            unit="step",
+            desc=f"people to t = {args.t:g} s",
+            leave=False,
+            dynamic_ncols=True,
+            mininterval=0.5,
+        ) as bar:
+            for k in range(steps):
+                crowd.step((k + 1) * dt, dt, x, y, yaw, sc.robot.radius_m)
+                if k % 256 == 255:
+                    bar.update(256)
     renderer = _build_renderer(sc)
     rr = renderer.render(
         world.scene(crowd.primitives()),
