@@ -187,3 +187,27 @@ def test_local_workers_keep_thread_caps_but_not_the_malloc_override() -> None:
     with cluster(workers=1) as client:
         envs = list(client.run(_worker_env).values())
     assert envs == [{"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1"}]
+
+
+@pytest.mark.parametrize(
+    ("scenarios", "params", "match"),
+    [
+        (["doorway", "nosuch"], {}, r"scenario 'nosuch': unknown scenario 'nosuch'"),
+        (["doorway"], {"rig.heigth": [1.0]}, r"rig.heigth=1.0: .*did you mean 'height_m'"),
+        (["doorway"], {"rig.height_m": [0.7, "abc"]}, r"rig.height_m='abc': .*positive number"),
+    ],
+)
+def test_a_simulator_sweep_with_bad_input_fails_before_any_episode(
+    tmp_path: Path, scenarios: list[str], params: dict, match: str
+) -> None:
+    spec = SweepSpec(scenarios, range(3), 1.0, params)  # the simulator's episode function
+    with pytest.raises(ConfigError, match=match):
+        run_sweep(spec, out=tmp_path / "out", serial=True, progress=False)
+    assert not (tmp_path / "out").exists()  # nothing written, nothing run
+
+
+def test_other_episode_functions_read_their_parameters_their_own_way(tmp_path: Path) -> None:
+    # keys the simulator does not know are the synthetic function's own: not checked
+    spec = _spec(range(2), **{"synthetic.fail_seed": [5]})
+    summary = run_sweep(spec, out=tmp_path, serial=True, progress=False)
+    assert (summary.ok, summary.failed) == (4, 0)

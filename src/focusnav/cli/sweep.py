@@ -16,7 +16,8 @@ Run the cartesian product scenario x seed x parameter values on Dask distributed
 LocalCluster of --workers processes by default, or an existing cluster with --scheduler).
 Each finished episode is written at once to DIR/results.parquet/ (one Parquet part file
 per episode), so an interrupted sweep loses nothing and a rerun skips what is done.
-A failing episode is recorded with its error and traceback; the others go on.
+A failing episode is recorded with its error and traceback; the others go on. A
+misspelt scenario or parameter, or a bad value, stops the sweep before any episode runs.
 
 The sweep can also come from a TOML file with the same content (scenarios, seeds,
 duration_s, [set] table, optional episode_fn, out, workers); options given on the

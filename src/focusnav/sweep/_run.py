@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from focusnav._util import ConfigError, FocusnavError
-from focusnav.sweep._spec import Episode, SweepSpec
+from focusnav.sweep._spec import DEFAULT_EPISODE_FN, Episode, SweepSpec
 from focusnav.sweep._store import ResultStore, record_for, require
 
 __all__ = [
@@ -231,6 +231,33 @@ def _result(client: Any, fut: Any, *, poll_s: float = 5.0, grace_s: float = 120.
                 ) from None
 
 
+def check_simulator_inputs(spec: SweepSpec) -> None:
+    """Load each scenario of a simulator sweep with each parameter value, once, before any
+    episode runs: a misspelt scenario or key (or a bad value) is then one clear error, with
+    its did-you-mean, instead of a failed episode per combination. Only for the default
+    episode function (others read their parameters their own way).
+
+    Raises
+    ------
+    ConfigError
+        Naming the scenario, the parameter and the value.
+    """
+    if spec.fn != DEFAULT_EPISODE_FN:
+        return
+    from focusnav.sim.scenarios import load_scenario
+
+    for scenario in spec.scenarios:
+        trials: list[tuple[str, Any]] = [("", None)]
+        trials += [(key, v) for key, values in spec.params for v in values]
+        for key, value in trials:
+            overrides = {key: list(value) if isinstance(value, tuple) else value} if key else {}
+            try:
+                load_scenario(scenario, overrides=overrides)
+            except FocusnavError as exc:
+                where = f"scenario {scenario!r}" + (f", {key}={value!r}" if key else "")
+                raise ConfigError(f"sweep: {where}: {exc}") from None
+
+
 def _check_workers(workers: int | None) -> None:
     if workers is not None and (
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
@@ -283,19 +310,22 @@ def run_sweep(
     Raises
     ------
     ConfigError
-        Bad ``workers``/``scheduler``, both given, or an episode function that cannot be
-        imported (checked once here, before any episode runs).
+        Bad ``workers``/``scheduler``, both given, an episode function that cannot be
+        imported, or (for the simulator) a scenario or parameter value it cannot load
+        (checked once here, before any episode runs: :func:`check_simulator_inputs`).
     """
     t0 = time.perf_counter()
     _check_workers(workers)
     if scheduler is not None and workers is not None:
         raise ConfigError("give either --workers (a LocalCluster) or --scheduler, not both")
     spec_list = [specs] if isinstance(specs, SweepSpec) else list(specs)
+    for spec in spec_list:  # before anything is written
+        resolve_episode_fn(spec.fn)
+        check_simulator_inputs(spec)
     store = ResultStore(out)
     todo: list[tuple[Episode, str]] = []
     seen: set[str] = set()
     for spec in spec_list:
-        resolve_episode_fn(spec.fn)
         for ep in spec.episodes():
             if ep.key not in seen:  # two specs may share episodes
                 seen.add(ep.key)
