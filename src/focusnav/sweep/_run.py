@@ -33,6 +33,7 @@ from focusnav.sweep._store import ResultStore, record_for, require
 __all__ = [
     "EpisodeFn",
     "SweepSummary",
+    "check_simulator_inputs",
     "cluster",
     "execute_episode",
     "resolve_episode_fn",

@@ -153,7 +153,7 @@ class Renderer:
     The first renderer of a process sets glibc's malloc to keep freed memory for reuse
     (up to 256 MB at the heap's top; ``FOCUSNAV_MALLOC_TUNING=0`` opts out): a frame's
     hundreds of large temporaries then no longer fault their pages in anew, which took an
-    eighth of the render. See ``focusnav.sim.render._malloc``.
+    eighth of a frame rendered on the main thread. See ``focusnav.sim.render._malloc``.
     """
 
     def __init__(
