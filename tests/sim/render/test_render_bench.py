@@ -29,6 +29,8 @@ def test_the_render_bench_reports_the_promised_keys() -> None:
     assert out["render_backend"] in ("c", "numpy")
     assert out["render_kernel_isa"] == _fast.isa()
     assert out["render_malloc_tuned"] is _malloc.keep_freed_memory()
+    assert (out["render_goal_ms"], out["step_goal_ms"]) == (40.0, 60.0)
+    assert out["render_goal_met"] is (out["render_ms"] <= 40.0 and out["step_ms"] <= 60.0)
     # the fast renderer against the reference renderer at the near box's outline: the
     # README's bounds (RMS < 0.010 on [0, 1] radiance, crop sharpness within 3 %)
     assert 0 < out["render_error_rms"] < 0.010

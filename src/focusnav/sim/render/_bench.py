@@ -28,6 +28,12 @@ from focusnav.sim.scenarios import DEFAULT_SCENARIO
 __all__ = ["bench_scene", "render_bench"]
 
 
+#: The simulator's performance goals (issue 3): the three-camera 640x480 render, and one
+#: closed-loop cycle (4x faster than real time at 4 Hz), CPU ms on one core.
+RENDER_GOAL_MS = 40.0
+STEP_GOAL_MS = 60.0
+
+
 def bench_scene() -> Scene:
     """The benchmark's scene: floor, a near box, 24 chair legs, a person."""
     prims: list[Box | Cylinder] = [
@@ -111,6 +117,8 @@ def render_bench(quick: bool = False) -> dict[str, Any]:
         at the end), ``render_backend``, ``render_kernel_isa`` (``"avx2"``, ``"default"``,
         or ``None`` without the C kernel), ``render_malloc_tuned`` (whether glibc's malloc
         keeps freed memory for reuse: see ``focusnav.sim.render._malloc``),
+        ``render_goal_ms`` and ``step_goal_ms`` (the goals, :data:`RENDER_GOAL_MS` and
+        :data:`STEP_GOAL_MS`), ``render_goal_met`` (both met),
         ``render_error_rms`` (largest over the cameras, on [0, 1] radiance, 32x48 crops
         across the near box's outline),
         ``render_error_sharpness`` (largest relative SAD difference of those crops),
@@ -165,6 +173,9 @@ def render_bench(quick: bool = False) -> dict[str, Any]:
         "render_backend": fast.backend,
         "render_kernel_isa": _fast.isa(),
         "render_malloc_tuned": _malloc.keep_freed_memory(),
+        "render_goal_ms": RENDER_GOAL_MS,
+        "step_goal_ms": STEP_GOAL_MS,
+        "render_goal_met": bool(fast_ms <= RENDER_GOAL_MS and step_ms <= STEP_GOAL_MS),
         "render_error_rms": round(max(rms), 5),
         "render_error_sharpness": round(max(sharp), 4),
         "render_reference_samples": samples,
