@@ -25,7 +25,7 @@ avx2 = pytest.mark.skipif(
 def _build_baseline(source: Path, out: Path) -> Path:
     """``source`` built without the AVX2 versions (setup.py's flags), as ``out``."""
     cc = shutil.which(str(sysconfig.get_config_var("CC") or "cc").split()[0]) or shutil.which("cc")
-    if cc is None or not SOURCE.is_file():
+    if cc is None or not source.is_file():
         pytest.skip("no C compiler or no kernel source")
     flags = ["-O3", "-std=c99", "-fno-math-errno", "-fno-trapping-math", "-fPIC", "-shared"]
     includes = [f"-I{sysconfig.get_paths()['include']}", f"-I{np.get_include()}"]

@@ -55,6 +55,13 @@ def test_the_environment_opts_out() -> None:
     assert applied is False
 
 
-def test_the_setting_is_decided_once_per_process() -> None:
-    first = _malloc.keep_freed_memory()
-    assert isinstance(first, bool) and _malloc.keep_freed_memory() is first
+def test_the_setting_is_decided_once_per_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    calls: list[int] = []
+    monkeypatch.setattr(_malloc, "_apply", lambda: calls.append(1) is None)
+    _malloc.keep_freed_memory.cache_clear()
+    try:
+        first = _malloc.keep_freed_memory()
+        assert isinstance(first, bool) and _malloc.keep_freed_memory() is first
+        assert calls == [1]  # mallopt asked once, however many renderers follow
+    finally:
+        _malloc.keep_freed_memory.cache_clear()  # the next call asks the real allocator

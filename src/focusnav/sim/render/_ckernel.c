@@ -176,8 +176,7 @@ static inline double fetch(const Atlas *A, int64_t k, const Probe *pr) {
  * 2**30 texels, or NaN, send the four pixels to fetch(). Returns 0 when it did not fetch. */
 #ifdef HAVE_CLONES
 #include <immintrin.h>
-#define HAVE_FETCH4 1
-static int CPU_AVX2 = 0;
+static int CPU_AVX2 = 0; /* set once at import; isa() reads it too */
 
 __attribute__((target("avx2"))) static inline __m256d bilinear4(const float *data, __m256d u,
                                                                   __m256d v, __m256d scale,
@@ -588,7 +587,7 @@ CLONES static PyObject *cast_shade(PyObject *self, PyObject *args) {
                 list[fillp[ty * ntx + tx]++] = (int32_t)i;
     }
     int use4 = 0;
-#ifdef HAVE_FETCH4
+#ifdef HAVE_CLONES
     use4 = fetch4_ok(&A, data.len / (Py_ssize_t)sizeof(float), nlev.len / (Py_ssize_t)8);
 #endif
     (void)use4;
@@ -670,7 +669,7 @@ CLONES static PyObject *cast_shade(PyObject *self, PyObject *args) {
                  probes + i);
         }
         int64_t i4 = 0;
-#ifdef HAVE_FETCH4
+#ifdef HAVE_CLONES
         if (use4)
             for (; i4 + 4 <= nh; i4 += 4) {
                 int64_t kk[4];
@@ -1167,8 +1166,7 @@ static PyObject *isa(PyObject *self, PyObject *args) {
     (void)self;
     (void)args;
 #ifdef HAVE_CLONES
-    __builtin_cpu_init();
-    if (__builtin_cpu_supports("avx2")) return PyUnicode_FromString("avx2");
+    if (CPU_AVX2) return PyUnicode_FromString("avx2");
 #endif
     return PyUnicode_FromString("default");
 }
@@ -1190,7 +1188,7 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ckernel",
 
 PyMODINIT_FUNC PyInit__ckernel(void) {
     init_tables();
-#ifdef HAVE_FETCH4
+#ifdef HAVE_CLONES
     __builtin_cpu_init();
     CPU_AVX2 = __builtin_cpu_supports("avx2");
 #endif
