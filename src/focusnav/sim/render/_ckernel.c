@@ -738,6 +738,7 @@ CLONES static PyObject *layer_weights(PyObject *self, PyObject *args) {
     }
     for (Py_ssize_t r = 0; r < H; r++) {
         int32_t lo_r = INT32_MAX, hi_r = INT32_MIN;
+        Py_ssize_t prev = -1;
         for (Py_ssize_t c = 0; c < W; c++) {
             Py_ssize_t idx = r * W + c;
             double x = d[idx], w = 0.0;
@@ -746,6 +747,8 @@ CLONES static PyObject *layer_weights(PyObject *self, PyObject *args) {
                 Py_ssize_t lo = 0, hi = n; /* count of layers <= x; NaN sorts last */
                 if (x != x)
                     lo = n;
+                else if (prev >= 0 && L[prev] <= x && (prev + 1 == n || x < L[prev + 1]))
+                    lo = prev + 1; /* the count of the pixel before (neighbours share it) */
                 else
                     while (lo < hi) {
                         Py_ssize_t mid = (lo + hi) / 2;
@@ -754,6 +757,7 @@ CLONES static PyObject *layer_weights(PyObject *self, PyObject *args) {
                         else
                             hi = mid;
                     }
+                prev = lo - 1;
                 j = lo - 1;
                 if (j < 0) j = 0;
                 if (j > n - 2) j = n - 2;
@@ -877,6 +881,86 @@ CLONES static PyObject *over(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* add_window(dst, W, r0, r1, c0, c1, src, Ws, sr0, sc0): a blurred piece (src: colour and
+ * coverage interleaved, Ws pixels wide) added into the frame-sized two-channel dst on the
+ * rows [r0, r1) and columns [c0, c1), src's pixel (sr0, sc0) landing on (r0, c0): one IEEE
+ * float add per value, as NumPy's dst[box] += src[window]. */
+HOT_INLINE void add_row(float *restrict d, const float *restrict s, Py_ssize_t n) {
+    for (Py_ssize_t i = 0; i < n; i++) d[i] += s[i];
+}
+
+CLONES static PyObject *add_window(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_buffer bd, bs;
+    Py_ssize_t W, r0, r1, c0, c1, Ws, sr0, sc0;
+    if (!PyArg_ParseTuple(args, "w*nnnnny*nnn", &bd, &W, &r0, &r1, &c0, &c1, &bs, &Ws, &sr0,
+                          &sc0))
+        return NULL;
+    float *D = bd.buf;
+    const float *S = bs.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t r = r0; r < r1; r++)
+        add_row(D + 2 * (r * W + c0), S + 2 * ((r - r0 + sr0) * Ws + sc0), 2 * (c1 - c0));
+    Py_END_ALLOW_THREADS
+    RELEASE(&bd, &bs);
+    Py_RETURN_NONE;
+}
+
+/* over_boxes(acc_c, acc_a, W, scratch, boxes i64[4 n]): over() of the frame-sized
+ * two-channel scratch on the union of the boxes (r0, r1, c0, c1), each pixel once, and
+ * scratch set back to zero there. Outside the boxes scratch is zero, where over() would
+ * give acc = 0 + 1 acc: the same values. Each row composites the merged column runs of
+ * the boxes that cross it. */
+CLONES static PyObject *over_boxes(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_buffer bc, ba, bsc, bb;
+    Py_ssize_t W;
+    if (!PyArg_ParseTuple(args, "w*w*nw*y*", &bc, &ba, &W, &bsc, &bb)) return NULL;
+    float *AC = bc.buf, *AA = ba.buf, *SC = bsc.buf;
+    const int64_t *B = bb.buf;
+    Py_ssize_t n = bb.len / (Py_ssize_t)(4 * sizeof(int64_t));
+    int64_t *run = malloc((size_t)(n > 0 ? n : 1) * 2 * sizeof(int64_t));
+    if (!run) {
+        RELEASE(&bc, &ba, &bsc, &bb);
+        return PyErr_NoMemory();
+    }
+    Py_BEGIN_ALLOW_THREADS
+    int64_t lo = INT64_MAX, hi = INT64_MIN;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        if (B[4 * i] < lo) lo = B[4 * i];
+        if (B[4 * i + 1] > hi) hi = B[4 * i + 1];
+    }
+    for (int64_t r = lo; r < hi; r++) {
+        Py_ssize_t m = 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            const int64_t *q = B + 4 * i;
+            if (r < q[0] || r >= q[1] || q[2] >= q[3]) continue;
+            /* insertion by start column (the pieces come nearly sorted) */
+            Py_ssize_t at = m++;
+            while (at > 0 && run[2 * (at - 1)] > q[2]) {
+                run[2 * at] = run[2 * (at - 1)];
+                run[2 * at + 1] = run[2 * (at - 1) + 1];
+                at--;
+            }
+            run[2 * at] = q[2];
+            run[2 * at + 1] = q[3];
+        }
+        Py_ssize_t i = 0;
+        while (i < m) {
+            int64_t a = run[2 * i], b = run[2 * i + 1];
+            for (i++; i < m && run[2 * i] <= b; i++)
+                if (run[2 * i + 1] > b) b = run[2 * i + 1];
+            float *src = SC + 2 * (r * W + a);
+            over_row(src, b - a, AC + r * W + a, AA + r * W + a);
+            memset(src, 0, (size_t)(b - a) * 2 * sizeof(float));
+        }
+    }
+    Py_END_ALLOW_THREADS
+    free(run);
+    RELEASE(&bc, &ba, &bsc, &bb);
+    Py_RETURN_NONE;
+}
+
 /* dioptre_bins(d f64[N], lo, bin_w, count u8[nb], bmin f64[nb], bmax f64[nb]): the
  * histogram of plan_layers (bin min(int((d - lo) / bin_w), nb - 1)): which bins are
  * occupied and each bin's smallest and largest value. */
@@ -895,14 +979,32 @@ CLONES static PyObject *dioptre_bins(PyObject *self, PyObject *args) {
         bmin[b] = INFINITY;
         bmax[b] = -INFINITY;
     }
+    /* neighbouring pixels mostly fall in one bin: its extremes are kept in registers
+     * while the bin stays the same, and stored when it changes (the same values as
+     * updating the arrays at every pixel, without a store-to-load chain through them) */
+    int64_t cur = -1;
+    double cmin = INFINITY, cmax = -INFINITY;
     for (Py_ssize_t i = 0; i < n; i++) {
         double x = d[i];
         int64_t b = (int64_t)((x - lo) / bw);
         if (b > nb - 1) b = nb - 1;
         if (b < 0) b = 0; /* not reached: lo is the minimum */
-        occ[b] = 1;
-        if (x < bmin[b]) bmin[b] = x;
-        if (x > bmax[b]) bmax[b] = x;
+        if (b != cur) {
+            if (cur >= 0) {
+                if (cmin < bmin[cur]) bmin[cur] = cmin;
+                if (cmax > bmax[cur]) bmax[cur] = cmax;
+            }
+            cur = b;
+            occ[b] = 1;
+            cmin = bmin[b];
+            cmax = bmax[b];
+        }
+        if (x < cmin) cmin = x;
+        if (x > cmax) cmax = x;
+    }
+    if (cur >= 0) {
+        bmin[cur] = cmin;
+        bmax[cur] = cmax;
     }
     Py_END_ALLOW_THREADS
     RELEASE(&bd, &bo, &bn, &bx);
@@ -1179,6 +1281,8 @@ static PyMethodDef methods[] = {
     {"coverage", coverage, METH_VARARGS, "A layer's coverage on a window."},
     {"behind", behind, METH_VARARGS, "Coverage of the nearer layers on a window."},
     {"over", over, METH_VARARGS, "Composite a blurred layer over the accumulators."},
+    {"add_window", add_window, METH_VARARGS, "Add a blurred piece into a frame-sized sum."},
+    {"over_boxes", over_boxes, METH_VARARGS, "Composite a sum of pieces on their boxes."},
     {"dilate_rows", dilate_rows, METH_VARARGS, "Binary dilation by a row-run element."},
     {"pieces", pieces, METH_VARARGS, "A layer support's pieces, filtered one by one."},
     {NULL, NULL, 0, NULL}};

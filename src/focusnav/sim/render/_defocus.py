@@ -519,6 +519,8 @@ class _Bands:
 
     def __init__(self, dioptre: F64, layers: F64, radiance: F32) -> None:
         self.radiance = np.ascontiguousarray(radiance, dtype=np.float32)
+        self.n = int(np.size(layers))
+        self._boxes: list[Box | None] | None = None
         h, w = dioptre.shape
         self.j: NDArray[np.int32]
         if _ck is not None:
@@ -546,11 +548,27 @@ class _Bands:
             self.cmin, self.cmax = j.min(axis=0), j.max(axis=0)
 
     def box(self, k: int) -> Box | None:
-        rows = np.flatnonzero((self.rmin <= k) & (self.rmax >= k - 1))
-        cols = np.flatnonzero((self.cmin <= k) & (self.cmax >= k - 1))
-        if rows.size == 0 or cols.size == 0:
-            return None
-        return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+        """The window of layer ``k``: the rows and the columns whose lower layers reach
+        ``k - 1`` or ``k``. All the layers' windows are found at the first call."""
+        if self._boxes is None:
+            self._boxes = self._all_boxes()
+        return self._boxes[k] if 0 <= k < len(self._boxes) else None
+
+    def _all_boxes(self) -> list[Box | None]:
+        ks = np.arange(self.n)[:, None]
+        rows = (self.rmin[None, :] <= ks) & (self.rmax[None, :] >= ks - 1)
+        cols = (self.cmin[None, :] <= ks) & (self.cmax[None, :] >= ks - 1)
+        h, w = rows.shape[1], cols.shape[1]
+        r0, r1 = rows.argmax(axis=1), h - rows[:, ::-1].argmax(axis=1)
+        c0, c1 = cols.argmax(axis=1), w - cols[:, ::-1].argmax(axis=1)
+        ok = np.logical_and(rows.any(axis=1), cols.any(axis=1))
+        assert isinstance(ok, np.ndarray)
+        return [
+            (int(a), int(b), int(c), int(d)) if o else None
+            for a, b, c, d, o in zip(
+                r0.tolist(), r1.tolist(), c0.tolist(), c1.tolist(), ok.tolist(), strict=True
+            )
+        ]
 
     def alpha(self, k: int, win: Box) -> tuple[F32, F32]:
         """Layer ``k``'s coverage and premultiplied radiance on ``win``."""
@@ -686,6 +704,34 @@ def _over(acc_c: F32, acc_a: F32, box: Box, cab: F32, at: tuple[int, int]) -> No
     acc_a[sl] = abi + (1.0 - abi) * acc_a[sl]
 
 
+def _add_window(dst: F32, box: Box, src: F32, at: tuple[int, int]) -> None:
+    """``dst[box] += src`` (both two-channel), ``src``'s pixel ``at`` on ``box``'s first."""
+    if _ck is not None:
+        src = np.ascontiguousarray(src, dtype=np.float32)
+        _ck.add_window(dst, dst.shape[1], *box, src, src.shape[1], *at)
+        return
+    dst[_sl(box)] += src[at[0] : at[0] + box[1] - box[0], at[1] : at[1] + box[3] - box[2]]
+
+
+def _over_boxes(acc_c: F32, acc_a: F32, scratch: F32, boxes: list[Box]) -> None:
+    """Composite the sum of a layer's pieces (``scratch``, zero outside ``boxes``) over the
+    accumulators, and set ``scratch`` back to zero.
+
+    The C kernel composites each pixel of the boxes' union once; the NumPy twin the union's
+    bounding box, where the zeros between the boxes leave the accumulators as they are.
+    """
+    if _ck is not None:
+        _ck.over_boxes(acc_c, acc_a, acc_c.shape[1], scratch, np.asarray(boxes, dtype=np.int64))
+        return
+    union: Box | None = None
+    for b in boxes:
+        union = _union(union, b)
+    if union is None:
+        return
+    _over(acc_c, acc_a, union, scratch, (union[0], union[2]))
+    scratch[_sl(union)] = 0.0
+
+
 def _composite_banded(
     radiance: F32,
     dioptre: F64,
@@ -733,7 +779,8 @@ def _composite_banded(
     if valid2 is not None:
         # the hidden surface's pixels, their layers, and where it may show (the nearer
         # surface more blurred than the layer: see _composite)
-        vr, vc = np.nonzero(valid2)
+        # (np.nonzero of the 2-D mask took ~5x as long as this, with the same indices)
+        vr, vc = np.divmod(np.flatnonzero(valid2), w)
         hb = _Bands(dio2[vr, vc][None, :], layers, np.zeros((1, vr.size), np.float32))
         j2, w2 = hb.j[0], hb.w32[0]
         r2 = np.asarray(rad2_full[vr, vc], dtype=np.float32)
@@ -836,21 +883,18 @@ def _composite_banded(
         # blur is the sum of its pieces' blurs, each filtered on its own window
         if scratch is None:
             scratch = np.zeros((h, w, 2), dtype=np.float32)
-        union: Box | None = None
+        boxes: list[Box] = []
         for pb in pieces:
             sbox = (pb[0] + win[0], pb[1] + win[0], pb[2] + win[2], pb[3] + win[2])
             out_box = _grow(sbox, pad, h, w)
             filt_box = _grow(sbox, pad + 1, h, w)
             psl = _sl(pb)
             blurred = _filter(_pair(c[psl], a[psl], sbox, filt_box), kern)
-            scratch[_sl(out_box)] += blurred[
-                out_box[0] - filt_box[0] : out_box[1] - filt_box[0],
-                out_box[2] - filt_box[2] : out_box[3] - filt_box[2],
-            ]
-            union = _union(union, out_box)
-        assert union is not None
-        _over(acc_c, acc_a, union, scratch, (union[0], union[2]))
-        scratch[_sl(union)] = 0.0
+            _add_window(
+                scratch, out_box, blurred, (out_box[0] - filt_box[0], out_box[2] - filt_box[2])
+            )
+            boxes.append(out_box)
+        _over_boxes(acc_c, acc_a, scratch, boxes)
     out = np.asarray(acc_c / np.maximum(acc_a, np.float32(1e-6)), dtype=np.float32)
     if base_sigma_px > 0:
         out = np.asarray(
