@@ -174,3 +174,40 @@ def test_c_layer_plan_equals_numpys(values: list[float], repeat: int, step_px: f
     assert c[0] == dio.min()
     if dio.max() - dio.min() > 1e-12:  # else the one layer of a flat field
         assert c[-1] == dio.max()
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    src=st.tuples(st.integers(0, 10), st.integers(1, 12), st.integers(0, 10), st.integers(1, 12)),
+    part=st.tuples(st.integers(0, 11), st.integers(0, 11), st.integers(0, 11), st.integers(0, 11)),
+    dst=st.tuples(st.integers(0, 24), st.integers(1, 12), st.integers(0, 24), st.integers(1, 12)),
+)
+def test_c_two_channel_window_equals_numpys(
+    src: tuple[int, int, int, int],
+    part: tuple[int, int, int, int],
+    dst: tuple[int, int, int, int],
+) -> None:
+    """A layer's colour and coverage laid out as one two-channel window for the filter: the
+    C kernel's copy is the NumPy twin's, zero outside the part asked for, for windows that
+    overlap the layer's partly, wholly or not at all."""
+    from focusnav.sim.render import _defocus
+
+    s = (src[0], src[0] + src[1], src[2], src[2] + src[3])
+    r0, r1 = sorted((s[0] + part[0] % src[1], s[0] + part[1] % (src[1] + 1)))
+    c0, c1 = sorted((s[2] + part[2] % src[3], s[2] + part[3] % (src[3] + 1)))
+    p = (r0, r1, c0, c1)
+    d = (dst[0], dst[0] + dst[1], dst[2], dst[2] + dst[3])
+    rng = np.random.default_rng(sum(src) + 7 * sum(dst))
+    c = rng.random((src[1], src[3]), dtype=np.float32) + 0.5
+    a = rng.random((src[1], src[3]), dtype=np.float32) + 0.5
+    got = _defocus._pair(c, a, s, d, part=p)
+    ck = _defocus._ck
+    try:
+        _defocus._ck = None
+        want = _defocus._pair(c, a, s, d, part=p)
+    finally:
+        _defocus._ck = ck
+    np.testing.assert_array_equal(got, want)
+    # the window holds exactly the part's pixels that fall inside it
+    inside = max(0, min(r1, d[1]) - max(r0, d[0])) * max(0, min(c1, d[3]) - max(c0, d[2]))
+    assert np.count_nonzero(got[..., 1]) == inside

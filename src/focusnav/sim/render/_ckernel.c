@@ -906,6 +906,44 @@ CLONES static PyObject *add_window(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* pair(c, a, Wsrc, sr0, sc0, r0, r1, c0, c1, out, Wout, dr0, dr1, dc0, dc1): a layer's
+ * colour and coverage (c, a: Wsrc wide, their first pixel at (sr0, sc0) of the frame) as
+ * the two interleaved channels of the window dst = [dr0, dr1) x [dc0, dc1) (out, Wout
+ * wide): the rows [r0, r1) and columns [c0, c1) of the frame (inside both) copied, every
+ * other value of out set to zero. */
+CLONES static PyObject *pair(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_buffer bc, ba, bo;
+    Py_ssize_t Ws, sr0, sc0, r0, r1, c0, c1, Wo, dr0, dr1, dc0, dc1;
+    if (!PyArg_ParseTuple(args, "y*y*nnnnnnnw*nnnnn", &bc, &ba, &Ws, &sr0, &sc0, &r0, &r1, &c0,
+                          &c1, &bo, &Wo, &dr0, &dr1, &dc0, &dc1))
+        return NULL;
+    const float *C = bc.buf, *A = ba.buf;
+    float *O = bo.buf;
+    Py_BEGIN_ALLOW_THREADS
+    if (r0 >= r1 || c0 >= c1) {
+        memset(O, 0, (size_t)((dr1 - dr0) * Wo) * 2 * sizeof(float));
+    } else {
+        for (Py_ssize_t r = dr0; r < dr1; r++) {
+            float *orow = O + 2 * (r - dr0) * Wo;
+            if (r < r0 || r >= r1) {
+                memset(orow, 0, (size_t)Wo * 2 * sizeof(float));
+                continue;
+            }
+            memset(orow, 0, (size_t)(c0 - dc0) * 2 * sizeof(float));
+            const float *cr = C + (r - sr0) * Ws - sc0, *ar = A + (r - sr0) * Ws - sc0;
+            for (Py_ssize_t q = c0; q < c1; q++) {
+                orow[2 * (q - dc0)] = cr[q];
+                orow[2 * (q - dc0) + 1] = ar[q];
+            }
+            memset(orow + 2 * (c1 - dc0), 0, (size_t)(dc1 - c1) * 2 * sizeof(float));
+        }
+    }
+    Py_END_ALLOW_THREADS
+    RELEASE(&bc, &ba, &bo);
+    Py_RETURN_NONE;
+}
+
 /* over_boxes(acc_c, acc_a, W, scratch, boxes i64[4 n]): over() of the frame-sized
  * two-channel scratch on the union of the boxes (r0, r1, c0, c1), each pixel once, and
  * scratch set back to zero there. Outside the boxes scratch is zero, where over() would
@@ -1283,6 +1321,7 @@ static PyMethodDef methods[] = {
     {"over", over, METH_VARARGS, "Composite a blurred layer over the accumulators."},
     {"add_window", add_window, METH_VARARGS, "Add a blurred piece into a frame-sized sum."},
     {"over_boxes", over_boxes, METH_VARARGS, "Composite a sum of pieces on their boxes."},
+    {"pair", pair, METH_VARARGS, "Colour and coverage as a two-channel window."},
     {"dilate_rows", dilate_rows, METH_VARARGS, "Binary dilation by a row-run element."},
     {"pieces", pieces, METH_VARARGS, "A layer support's pieces, filtered one by one."},
     {NULL, NULL, 0, NULL}};

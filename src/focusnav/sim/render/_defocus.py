@@ -595,11 +595,17 @@ class _Bands:
         return np.asarray(np.where(mask > 0, inner, np.float32(0.0)), dtype=np.float32)
 
 
-def _pair(c: F32, a: F32, src: Box, dst: Box) -> F32:
-    """Colour and coverage (covering ``src``) as the two channels of a ``dst`` window."""
+def _pair(c: F32, a: F32, src: Box, dst: Box, part: Box | None = None) -> F32:
+    """Colour and coverage (covering ``src``) as the two channels of a ``dst`` window, zero
+    outside ``src``; with ``part`` (a box inside ``src``), zero outside ``part``."""
+    part = src if part is None else part
+    r0, r1 = max(part[0], dst[0]), min(part[1], dst[1])
+    c0, c1 = max(part[2], dst[2]), min(part[3], dst[3])
+    if _ck is not None and c.flags.c_contiguous and a.flags.c_contiguous:
+        out = np.empty((dst[1] - dst[0], dst[3] - dst[2], 2), dtype=np.float32)
+        _ck.pair(c, a, c.shape[1], src[0], src[2], r0, r1, c0, c1, out, out.shape[1], *dst)
+        return out
     out = np.zeros((dst[1] - dst[0], dst[3] - dst[2], 2), dtype=np.float32)
-    r0, r1 = max(src[0], dst[0]), min(src[1], dst[1])
-    c0, c1 = max(src[2], dst[2]), min(src[3], dst[3])
     if r0 < r1 and c0 < c1:
         o = (slice(r0 - dst[0], r1 - dst[0]), slice(c0 - dst[2], c1 - dst[2]))
         i = (slice(r0 - src[0], r1 - src[0]), slice(c0 - src[2], c1 - src[2]))
@@ -888,8 +894,7 @@ def _composite_banded(
             sbox = (pb[0] + win[0], pb[1] + win[0], pb[2] + win[2], pb[3] + win[2])
             out_box = _grow(sbox, pad, h, w)
             filt_box = _grow(sbox, pad + 1, h, w)
-            psl = _sl(pb)
-            blurred = _filter(_pair(c[psl], a[psl], sbox, filt_box), kern)
+            blurred = _filter(_pair(c, a, win, filt_box, part=sbox), kern)
             _add_window(
                 scratch, out_box, blurred, (out_box[0] - filt_box[0], out_box[2] - filt_box[2])
             )
