@@ -601,7 +601,7 @@ def _pair(c: F32, a: F32, src: Box, dst: Box, part: Box | None = None) -> F32:
     part = src if part is None else part
     r0, r1 = max(part[0], dst[0]), min(part[1], dst[1])
     c0, c1 = max(part[2], dst[2]), min(part[3], dst[3])
-    if _ck is not None and c.flags.c_contiguous and a.flags.c_contiguous:
+    if _ck is not None and all(x.dtype == np.float32 and x.flags.c_contiguous for x in (c, a)):
         out = np.empty((dst[1] - dst[0], dst[3] - dst[2], 2), dtype=np.float32)
         _ck.pair(c, a, c.shape[1], src[0], src[2], r0, r1, c0, c1, out, out.shape[1], *dst)
         return out
