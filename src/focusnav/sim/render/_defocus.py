@@ -899,6 +899,9 @@ def _composite_banded(
             direct = True
         if win is None:
             continue
+        if direct and _ck is None:  # the NumPy twin makes the layer's arrays
+            a, c = bands.alpha(k, win)
+            direct = False
         if direct:  # a and c stay None: the windows come from the layer weights
             support = bands.support(k, win)
         else:
