@@ -211,37 +211,3 @@ def test_c_two_channel_window_equals_numpys(
     # the window holds exactly the part's pixels that fall inside it
     inside = max(0, min(r1, d[1]) - max(r0, d[0])) * max(0, min(c1, d[3]) - max(c0, d[2]))
     assert np.count_nonzero(got[..., 1]) == inside
-
-
-@settings(max_examples=100, deadline=None)
-@given(
-    seed=st.integers(0, 2**16),
-    k=st.integers(0, 5),
-    dst=st.tuples(st.integers(0, 14), st.integers(1, 14), st.integers(0, 18), st.integers(1, 14)),
-)
-def test_c_layer_read_from_weights_equals_its_arrays(
-    seed: int, k: int, dst: tuple[int, int, int, int]
-) -> None:
-    """A layer that nothing is added to is read straight from the layer weights: its
-    support and its filter windows (whole, or one piece of it) equal those made from its
-    coverage and premultiplied radiance arrays."""
-    from focusnav.sim.render import _defocus
-
-    rng = np.random.default_rng(seed)
-    h, w = 16, 20
-    lay = np.sort(rng.choice(np.linspace(0.0, 3.0, 13), 6, replace=False))
-    dio = rng.choice(np.concatenate([lay, rng.random(8) * 3.0]), (h, w))
-    rad = rng.random((h, w), dtype=np.float32)
-    bands = _defocus._Bands(dio, lay, rad)
-    win = bands.box(k)
-    if win is None:
-        return
-    a, c = bands.alpha(k, win)
-    np.testing.assert_array_equal(bands.support(k, win), a > 0)
-    d = (dst[0], min(dst[0] + dst[1], h), dst[2], min(dst[2] + dst[3], w))
-    part = (win[0], max(win[0] + 1, (win[0] + win[1]) // 2), win[2], win[3])
-    for p in (None, part):
-        got = bands.pair(k, win, d, p)
-        np.testing.assert_array_equal(
-            got.view(np.uint32), _defocus._pair(c, a, win, d, p).view(np.uint32)
-        )

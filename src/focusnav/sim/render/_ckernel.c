@@ -944,77 +944,6 @@ CLONES static PyObject *pair(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
-/* layer_pair(j, w, rad, W, k, r0, r1, c0, c1, out, Wout, dr0, dr1, dc0, dc1): pair() of
- * layer k's coverage and premultiplied radiance computed on the way from the frame-sized
- * j, w and rad (coverage() of the same pixels: the same float operations), without the
- * layer's own arrays: the rows [r0, r1) and columns [c0, c1) of the frame (inside the
- * window [dr0, dr1) x [dc0, dc1)) written, every other value of out set to zero. */
-CLONES static PyObject *layer_pair(PyObject *self, PyObject *args) {
-    (void)self;
-    Py_buffer bj, bw, br, bo;
-    Py_ssize_t W, k, r0, r1, c0, c1, Wo, dr0, dr1, dc0, dc1;
-    if (!PyArg_ParseTuple(args, "y*y*y*nnnnnnw*nnnnn", &bj, &bw, &br, &W, &k, &r0, &r1, &c0,
-                          &c1, &bo, &Wo, &dr0, &dr1, &dc0, &dc1))
-        return NULL;
-    const int32_t *J = bj.buf;
-    const float *Wt = bw.buf, *R = br.buf;
-    float *O = bo.buf;
-    int32_t kk = (int32_t)k;
-    Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t r = dr0; r < dr1; r++) {
-        float *orow = O + 2 * (r - dr0) * Wo;
-        if (r < r0 || r >= r1 || c0 >= c1) {
-            memset(orow, 0, (size_t)Wo * 2 * sizeof(float));
-            continue;
-        }
-        memset(orow, 0, (size_t)(c0 - dc0) * 2 * sizeof(float));
-        const int32_t *jr = J + r * W;
-        const float *wr = Wt + r * W, *rr = R + r * W;
-        float *o = orow - 2 * dc0;
-        for (Py_ssize_t q = c0; q < c1; q++) {
-            int32_t j = jr[q];
-            float wq = wr[q];
-            float a = j == kk ? 1.0f - wq : (j == kk - 1 ? wq : 0.0f);
-            o[2 * q] = a * rr[q];
-            o[2 * q + 1] = a;
-        }
-        memset(orow + 2 * (c1 - dc0), 0, (size_t)(dc1 - c1) * 2 * sizeof(float));
-    }
-    Py_END_ALLOW_THREADS
-    RELEASE(&bj, &bw, &br, &bo);
-    Py_RETURN_NONE;
-}
-
-/* layer_support(j, w, W, r0, r1, c0, c1, k, out u8): where layer k's coverage (as
- * coverage() computes it) is > 0, on a window. */
-HOT_INLINE void support_row(const int32_t *restrict jr, const float *restrict wr, Py_ssize_t n,
-                            int32_t k, uint8_t *restrict orow) {
-    for (Py_ssize_t c = 0; c < n; c++) {
-        int32_t j = jr[c];
-        float w = wr[c];
-        float a = j == k ? 1.0f - w : (j == k - 1 ? w : 0.0f);
-        orow[c] = a > 0.0f;
-    }
-}
-
-CLONES static PyObject *layer_support(PyObject *self, PyObject *args) {
-    (void)self;
-    Py_buffer bj, bw, bo;
-    Py_ssize_t W, r0, r1, c0, c1, k;
-    if (!PyArg_ParseTuple(args, "y*y*nnnnnnw*", &bj, &bw, &W, &r0, &r1, &c0, &c1, &k, &bo))
-        return NULL;
-    const int32_t *J = bj.buf;
-    const float *Wt = bw.buf;
-    uint8_t *O = bo.buf;
-    Py_ssize_t ww = c1 - c0;
-    Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t r = r0; r < r1; r++)
-        support_row(J + r * W + c0, Wt + r * W + c0, ww, (int32_t)k, O + (r - r0) * ww);
-    Py_END_ALLOW_THREADS
-    RELEASE(&bj, &bw, &bo);
-    Py_RETURN_NONE;
-}
-
 /* over_boxes(acc_c, acc_a, W, scratch, boxes i64[4 n]): over() of the frame-sized
  * two-channel scratch on the union of the boxes (r0, r1, c0, c1), each pixel once, and
  * scratch set back to zero there. Outside the boxes scratch is zero, where over() would
@@ -1393,8 +1322,6 @@ static PyMethodDef methods[] = {
     {"add_window", add_window, METH_VARARGS, "Add a blurred piece into a frame-sized sum."},
     {"over_boxes", over_boxes, METH_VARARGS, "Composite a sum of pieces on their boxes."},
     {"pair", pair, METH_VARARGS, "Colour and coverage as a two-channel window."},
-    {"layer_pair", layer_pair, METH_VARARGS, "A layer's two-channel window from its weights."},
-    {"layer_support", layer_support, METH_VARARGS, "Where a layer's coverage is positive."},
     {"dilate_rows", dilate_rows, METH_VARARGS, "Binary dilation by a row-run element."},
     {"pieces", pieces, METH_VARARGS, "A layer support's pieces, filtered one by one."},
     {NULL, NULL, 0, NULL}};

@@ -583,40 +583,6 @@ class _Bands:
         )
         return a, a * self.radiance[_sl(win)]
 
-    def support(self, k: int, win: Box) -> NDArray[np.bool_]:
-        """Where layer ``k``'s coverage is positive, on ``win``: ``alpha(k, win)[0] > 0``."""
-        if _ck is not None:
-            out = np.empty((win[1] - win[0], win[3] - win[2]), np.uint8)
-            _ck.layer_support(self.j, self.w32, self.j.shape[1], *win, k, out)
-            return out.view(np.bool_)
-        return self.alpha(k, win)[0] > 0
-
-    def pair(self, k: int, win: Box, dst: Box, part: Box | None = None) -> F32:
-        """``_pair(c, a, win, dst, part)`` of ``(a, c) = alpha(k, win)``, without making
-        ``a`` and ``c``: the C kernel computes them on the way."""
-        if _ck is None:
-            a, c = self.alpha(k, win)
-            return _pair(c, a, win, dst, part)
-        part = win if part is None else part
-        r0, r1 = max(part[0], dst[0]), min(part[1], dst[1])
-        c0, c1 = max(part[2], dst[2]), min(part[3], dst[3])
-        out = np.empty((dst[1] - dst[0], dst[3] - dst[2], 2), dtype=np.float32)
-        _ck.layer_pair(
-            self.j,
-            self.w32,
-            self.radiance,
-            self.j.shape[1],
-            k,
-            r0,
-            r1,
-            c0,
-            c1,
-            out,
-            out.shape[1],
-            *dst,
-        )
-        return out
-
     def behind(self, m: int, win: Box, mask: NDArray[np.uint8]) -> F32:
         """Coverage of the layers from ``m`` on, where ``mask`` (``win``-sized) is set."""
         if _ck is not None:
@@ -837,9 +803,8 @@ def _composite_banded(
     for k in range(n):
         win = bands.box(k)
         a = c = None
-        # a layer that nothing is added to (no hidden pixels, no fill) is read straight
-        # from the layer weights: its support, then its pieces' filter windows
-        direct = False
+        if win is not None:
+            a, c = bands.alpha(k, win)
         if valid2 is not None:
             own = by_layer[first[k] : first[k + 1]]
             below = by_layer[first[k - 1] : first[k]] if k > 0 else by_layer[:0]
@@ -847,10 +812,7 @@ def _composite_banded(
             f = np.concatenate([1.0 - w2[own], w2[below]])
             keep = (f != 0.0) & ~(fb2[idx] < blur[k])
             idx, f = idx[keep], f[keep]
-            direct = idx.size == 0
             if idx.size:
-                if win is not None:
-                    a, c = bands.alpha(k, win)
                 fr, fc = vr[idx], vc[idx]
                 fbox: Box = (int(fr.min()), int(fr.max()) + 1, int(fc.min()), int(fc.max()) + 1)
                 big = _union(win, fbox)
@@ -869,7 +831,7 @@ def _composite_banded(
                 a[at] += f
                 c[at] += f * r2[idx]
         elif fill and k + 2 < n and win is not None:
-            a, c = bands.alpha(k, win)
+            assert a is not None and c is not None
             pos = a > 0
             if pos.any():
                 reach = math.ceil(float(blur[k:].max()) / 2.0 + float(blur[k]) / 2.0) + 1
@@ -895,18 +857,9 @@ def _composite_banded(
                     hs = (slice(hbox[0], hbox[1]), slice(hbox[2], hbox[3]))
                     c[hs] = c[hs] + hid[hs] * fillc.astype(np.float32)
                     win = g
-        else:
-            direct = True
-        if win is None:
+        if win is None or a is None or c is None:
             continue
-        if direct and _ck is None:  # the NumPy twin makes the layer's arrays
-            a, c = bands.alpha(k, win)
-            direct = False
-        if direct:  # a and c stay None: the windows come from the layer weights
-            support = bands.support(k, win)
-        else:
-            assert a is not None and c is not None
-            support = a > 0
+        support = a > 0
         kern = disc_kernel(float(blur[k]))
         pad = kern.shape[0] // 2
         reduced = bool(blur[k] >= PYRAMID_MIN_BLUR_PX)
@@ -926,11 +879,7 @@ def _composite_banded(
             # frame would; where it ends at the frame's edge it mirrors as the full frame
             filt_box = _grow(sbox, pad + 1, h, w)
             # colour and coverage in one two-channel filter (the same per-channel result)
-            pair = (
-                bands.pair(k, win, filt_box)
-                if a is None or c is None  # direct
-                else _pair(c, a, win, filt_box)
-            )
+            pair = _pair(c, a, win, filt_box)
             cab = np.ascontiguousarray(
                 _filter_reduced(pair, float(blur[k])) if reduced else _filter(pair, kern)
             )
@@ -945,12 +894,7 @@ def _composite_banded(
             sbox = (pb[0] + win[0], pb[1] + win[0], pb[2] + win[2], pb[3] + win[2])
             out_box = _grow(sbox, pad, h, w)
             filt_box = _grow(sbox, pad + 1, h, w)
-            pair = (
-                bands.pair(k, win, filt_box, sbox)
-                if a is None or c is None  # direct
-                else _pair(c, a, win, filt_box, sbox)
-            )
-            blurred = _filter(pair, kern)
+            blurred = _filter(_pair(c, a, win, filt_box, part=sbox), kern)
             _add_window(
                 scratch, out_box, blurred, (out_box[0] - filt_box[0], out_box[2] - filt_box[2])
             )
