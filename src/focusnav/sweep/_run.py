@@ -246,12 +246,13 @@ def check_simulator_inputs(spec: SweepSpec) -> None:
     if spec.fn != DEFAULT_EPISODE_FN:
         return
     from focusnav.sim.scenarios import load_scenario
+    from focusnav.sweep.episodes import override_value
 
     for scenario in spec.scenarios:
         trials: list[tuple[str, Any]] = [("", None)]
         trials += [(key, v) for key, values in spec.params for v in values]
         for key, value in trials:
-            overrides = {key: list(value) if isinstance(value, tuple) else value} if key else {}
+            overrides = {key: override_value(value)} if key else {}
             try:
                 load_scenario(scenario, overrides=overrides)
             except FocusnavError as exc:

@@ -69,9 +69,14 @@ def speed_histogram(v: np.ndarray) -> list[int]:
     return [int(c) for c in counts]
 
 
+def override_value(value: Any) -> Any:
+    """A sweep parameter's value as a simulator override (a tuple as a list, like TOML)."""
+    return list(value) if isinstance(value, tuple) else value
+
+
 def sim_overrides(episode: Episode) -> dict[str, Any]:
     """The episode's parameters as the simulator's overrides (tuples as lists, like TOML)."""
-    return {k: list(v) if isinstance(v, tuple) else v for k, v in episode.params}
+    return {k: override_value(v) for k, v in episode.params}
 
 
 def approach_detections(events: list[dict[str, Any]]) -> list[bool]:

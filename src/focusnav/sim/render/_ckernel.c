@@ -1028,9 +1028,9 @@ CLONES static PyObject *dioptre_bins(PyObject *self, PyObject *args) {
         if (b > nb - 1) b = nb - 1;
         if (b < 0) b = 0; /* not reached: lo is the minimum */
         if (b != cur) {
-            if (cur >= 0) {
-                if (cmin < bmin[cur]) bmin[cur] = cmin;
-                if (cmax > bmax[cur]) bmax[cur] = cmax;
+            if (cur >= 0) { /* cmin, cmax began as the stored extremes: no compare needed */
+                bmin[cur] = cmin;
+                bmax[cur] = cmax;
             }
             cur = b;
             occ[b] = 1;

@@ -561,8 +561,7 @@ class _Bands:
         h, w = rows.shape[1], cols.shape[1]
         r0, r1 = rows.argmax(axis=1), h - rows[:, ::-1].argmax(axis=1)
         c0, c1 = cols.argmax(axis=1), w - cols[:, ::-1].argmax(axis=1)
-        ok = np.logical_and(rows.any(axis=1), cols.any(axis=1))
-        assert isinstance(ok, np.ndarray)
+        ok = np.asarray(rows.any(axis=1) & cols.any(axis=1))
         return [
             (int(a), int(b), int(c), int(d)) if o else None
             for a, b, c, d, o in zip(
