@@ -362,6 +362,8 @@ GOOD = np.zeros((2, 30, 40), np.uint8)
         ),
         (np.zeros((2, 14, 40), np.uint8), r"too small for grid \(5, 8\)"),
         ("a.png", "expected a sequence"),
+        (np.zeros((2, 30, 40), ">u2"), r"uint16 in non-native byte order .*astype\('<u2'\)"),
+        (np.zeros((480, 640, 3), np.uint8), r"got 480; .*looks like one colour frame.*split_rgb"),
     ],
 )
 def test_bad_images(images, match):
@@ -381,6 +383,11 @@ def test_bad_images(images, match):
         ({"noise_sigma": -1}, "noise_sigma"),
         ({"noise_sigma": float("nan")}, "finite"),
         ({"max_clipped_fraction": 2}, "max_clipped_fraction"),
+        ({"saturation_level": -5}, r"saturation_level: expected > 0 DN, got -5"),
+        ({"dark_level": -1}, r"dark_level: expected >= 0 DN"),
+        ({"dark_level": 300}, r"dark_level: expected below saturation_level \(255 DN for uint8\)"),
+        ({"saturation_level": 1}, r"got 2 DN \(the default\)"),
+        ({"normalisation": "gain.json"}, r"normalisation: expected a GainNormalisation .*got str"),
     ],
 )
 def test_bad_options(kwargs, match):

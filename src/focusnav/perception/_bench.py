@@ -98,7 +98,7 @@ def perception_bench(*, quick: bool = False) -> dict[str, Any]:
     Parameters
     ----------
     quick : bool
-        Fewer repetitions (about a second in all instead of several).
+        Fewer repetitions (noisier medians).
 
     Returns
     -------

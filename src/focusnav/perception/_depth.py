@@ -155,6 +155,11 @@ def _check_options(options: dict[str, Any]) -> dict[str, Any]:
     frac = opts["max_clipped_fraction"]
     if frac is not None and not 0 <= frac <= 1:
         raise ConfigError(f"max_clipped_fraction: expected a fraction in [0, 1], got {frac!r}")
+    sat, dark = opts["saturation_level"], opts["dark_level"]
+    if sat is not None and sat <= 0:
+        raise ConfigError(f"saturation_level: expected > 0 DN, got {sat!r}")
+    if dark is not None and dark < 0:
+        raise ConfigError(f"dark_level: expected >= 0 DN, got {dark!r}")
     return opts
 
 
@@ -181,9 +186,30 @@ def _check_measure(measure: Any) -> str:
 
 def _check_dtype(name: str, dtype: np.dtype[Any]) -> None:
     if dtype not in _DTYPES:
+        if dtype.newbyteorder("=") in _DTYPES:
+            raise InputError(
+                f"{name}: {dtype.name} in non-native byte order (dtype {dtype.str!r}); "
+                f"convert it first, e.g. images.astype({dtype.newbyteorder('=').str!r})"
+            )
         raise InputError(
             f"{name}: unsupported dtype {dtype.name}; expected uint8, uint16, float32 or float64"
         )
+
+
+def _is_normalisation(obj: Any) -> bool:
+    from focusnav.perception._normalise import GainNormalisation  # it imports this module
+
+    return isinstance(obj, GainNormalisation)
+
+
+def _too_many(shape: tuple[int, ...]) -> InputError:
+    hint = ""
+    if len(shape) == 3 and shape[-1] in (3, 4):
+        hint = (
+            f"; an array of shape {shape} looks like one colour frame (H, W, channels): "
+            "give one grey image per camera, or split a colour frame with focusnav.split_rgb"
+        )
+    return InputError(f"images: at most 127 images fit an int8 label, got {shape[0]}{hint}")
 
 
 def _check_stack_array(images: NDArray[Any]) -> None:
@@ -193,7 +219,7 @@ def _check_stack_array(images: NDArray[Any]) -> None:
     if n < 2:
         raise InputError(f"images: expected at least 2 images (nearest focus first), got {n}")
     if n > 127:
-        raise InputError(f"images: at most 127 images fit an int8 label, got {n}")
+        raise _too_many(images.shape)
     if images.shape[1] == 0 or images.shape[2] == 0:
         raise InputError(f"images[0]: empty image of shape {images.shape[1:]}")
 
@@ -232,7 +258,8 @@ def check_images(images: Any) -> list[NDArray[Any]]:
             f"images: expected at least 2 images (nearest focus first), got {len(stack)}"
         )
     if len(stack) > 127:
-        raise InputError(f"images: at most 127 images fit an int8 label, got {len(stack)}")
+        shape = images.shape if isinstance(images, np.ndarray) else (len(stack),)
+        raise _too_many(shape)
     first = stack[0]
     if first.size == 0:
         raise InputError(f"images[0]: empty image of shape {first.shape}")
@@ -335,7 +362,18 @@ def depth_map(
     fs = full_scale(dtype)
     sat = fs if opts["saturation_level"] is None else opts["saturation_level"]
     dark = 2.0 * fs / 255.0 if opts["dark_level"] is None else opts["dark_level"]
+    if dark >= sat:
+        raise ConfigError(
+            f"dark_level: expected below saturation_level ({sat:g} DN for {dtype.name}), "
+            f"got {dark:g} DN{' (the default)' if opts['dark_level'] is None else ''}"
+        )
 
+    if normalisation is not None and not _is_normalisation(normalisation):
+        raise ConfigError(
+            f"normalisation: expected a GainNormalisation (from a file: "
+            f"GainNormalisation.load(path)), got {type(normalisation).__name__} "
+            f"{normalisation!r}"
+        )
     if normalisation is not None and normalisation.n_cameras != n:
         raise InputError(
             f"images: this normalisation is for {normalisation.n_cameras} cameras, got {n} images"

@@ -91,6 +91,7 @@ class GainNormalisation:
         block: int = 32,
         reference: int = 0,
         max_clipped_fraction: float = 0.01,
+        min_correlation: float = 0.99,
     ) -> GainNormalisation:
         """Learn the correction from a calibration clip.
 
@@ -108,6 +109,12 @@ class GainNormalisation:
         max_clipped_fraction : float, default 0.01
             Blocks with more clipped (0 or full-scale) pixels than this in any camera are
             ignored.
+        min_correlation : float, default 0.99
+            A camera whose block means correlate less than this with the reference's is
+            refused: the least-squares slope shrinks by about the correlation when the blocks
+            differ by texture (which the cameras' viewpoints and blurs change) rather than by
+            brightness. A rendered bare floor gave correlations 0.95 and 0.85, and gains
+            0.93 and 0.84 for identical cameras.
 
         Returns
         -------
@@ -117,10 +124,15 @@ class GainNormalisation:
         Raises
         ------
         InputError
-            Empty clip, inconsistent stacks, or too little brightness variation to fit.
+            Empty clip, inconsistent stacks, too little brightness variation to fit, or a
+            camera that does not correlate with the reference (``min_correlation``).
         """
         if isinstance(block, bool) or not isinstance(block, int) or block < 2:
             raise ConfigError(f"block: expected an integer >= 2 pixels, got {block!r}")
+        if not (isinstance(min_correlation, int | float) and -1 <= min_correlation <= 1):
+            raise ConfigError(
+                f"min_correlation: expected a correlation in [-1, 1], got {min_correlation!r}"
+            )
         if isinstance(frames, np.ndarray) and frames.ndim == 3:
             frames = [frames]
         if len(frames) == 0:
@@ -165,10 +177,21 @@ class GainNormalisation:
                 "frames: the calibration clip has too little brightness variation (or too "
                 "few unclipped blocks) to fit a gain; show scenes with dark and bright areas"
             )
-        gain = np.empty(n)
-        offset = np.empty(n)
+        gain = np.ones(n)
+        offset = np.zeros(n)
         for k in range(n):
-            gain[k], offset[k] = (1.0, 0.0) if k == reference else _robust_line(mm[k], ref)
+            if k == reference:
+                continue
+            gain[k], offset[k], r = _robust_line(mm[k], ref)
+            if not r >= min_correlation:
+                raise InputError(
+                    f"camera {k}'s block brightness correlates only {r:.3f} with camera "
+                    f"{reference}'s (need {min_correlation:g}), so the clip does not "
+                    "determine the gains (a fit here would be off by about that factor): "
+                    "what varies between blocks is texture, which defocus changes, not "
+                    "brightness; show broad dark and bright areas (a large printed pattern, "
+                    "a shadow edge)"
+                )
         if not (np.isfinite(gain).all() and (gain > 0).all()):
             raise InputError(
                 f"frames: fitted gains {gain} are not all positive; are the cameras "
@@ -245,20 +268,22 @@ class GainNormalisation:
             raise ConfigError(f"{p}: {exc}") from None
 
 
-def _robust_line(x: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[float, float]:
-    """Least-squares ``y = a x + b``, refitted once without >3-sigma (MAD) outliers.
+def _robust_line(x: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[float, float, float]:
+    """Least-squares ``y = a x + b`` and the correlation of ``x`` and ``y``, refitted once
+    without >3-sigma (MAD) outliers.
 
     Outliers are blocks where the cameras' slightly different viewpoints put an edge
     inside one camera's block but not another's.
     """
     keep = np.ones(x.size, dtype=bool)
-    a, b = 1.0, 0.0
+    a, b, r = 1.0, 0.0, 0.0
     for _ in range(2):
-        if keep.sum() < 2 or np.ptp(x[keep]) == 0:
+        if keep.sum() < 3 or np.ptp(x[keep]) == 0 or np.ptp(y[keep]) == 0:
             break
         a, b = np.polyfit(x[keep], y[keep], 1)
-        r = y - (a * x + b)
-        mad = float(np.median(np.abs(r - np.median(r))))
+        r = float(np.corrcoef(x[keep], y[keep])[0, 1])
+        res = y - (a * x + b)
+        mad = float(np.median(np.abs(res - np.median(res))))
         tol = max(3.0 * 1.4826 * mad, 1e-9 * max(1.0, float(np.abs(y).max())))
-        keep = np.abs(r) <= tol
-    return float(a), float(b)
+        keep = np.abs(res) <= tol
+    return float(a), float(b), r
