@@ -209,6 +209,28 @@ def test_sharpness_collapse_of_one_lens(rng) -> None:
     assert d.state == "fault" and kinds(d) == ["sharpness_collapse"]
 
 
+def test_sharpness_collapse_threshold_is_squared_for_tenengrad(rng) -> None:
+    """Legitimate defocus: the near camera's tenengrad is ~0.07-0.1x the others' on a bare
+    floor (its sad ~0.5x); an obstruction is far below 0.15**2 = 0.0225."""
+
+    def run(ratio: float, measure: str) -> str:
+        m = monitor()
+        sharp = np.ones((3, 5, 8)) * np.array([ratio, 1.0, 1.2])[:, None, None]
+        t = run_ok(m, rng, 1)
+        for k in range(3):
+            m.check_frames(t + k * DT, frames(rng), None)
+            m.check_depth(
+                t + k * DT, SimpleNamespace(labels=FLOOR, sharpness=sharp, measure=measure)
+            )
+            d = m.command(t + k * DT, Command(0.3048, 0.1, "clear"))
+        return d.state
+
+    assert run(0.07, "tenengrad") == "ok"
+    assert run(0.07, "sad") == "fault"
+    assert run(0.01, "tenengrad") == "fault"
+    assert run(0.2, "sad") == "ok"
+
+
 def test_latency_over_budget(rng) -> None:
     m = monitor(count_compute_latency=False)
     assert cycle(m, 0.0, frames(rng), stamps=[-0.2] * 3).state == "ok"

@@ -74,6 +74,12 @@ FAULT_KINDS: dict[str, str] = {
     "clock": "non-finite or backwards time",
 }
 
+#: The lens-obstruction threshold ``sharpness_ratio`` is a ratio of ``sad`` sharpness. A
+#: measure that squares the gradients falls far faster with defocus: on the shipped
+#: scenarios' bare floors the near camera's ``tenengrad`` is 0.066-0.09x the others' where
+#: its ``sad`` is 0.43-0.64x, so it is judged against the ratio squared.
+_RATIO_POWER: dict[str, int] = {"tenengrad": 2}
+
 
 @dataclass(frozen=True)
 class SafetyEvent:
@@ -539,9 +545,12 @@ class SafetyMonitor:
                 n_judged = int(np.count_nonzero(judged))
                 if n_judged >= max(4, (rows * cols) // 4):
                     sj = s[:, judged]
+                    measure = getattr(depth, "measure", None)
+                    power = _RATIO_POWER.get(measure, 1) if isinstance(measure, str) else 1
+                    ratio = cfg.sharpness_ratio**power
                     for i in range(self.n_cameras):
                         others = np.delete(sj, i, axis=0).min(axis=0)
-                        frac = float(np.mean(sj[i] < cfg.sharpness_ratio * others))
+                        frac = float(np.mean(sj[i] < ratio * others))
                         if frac >= cfg.sharpness_fraction:
                             self._sharp_suspect[i] += 1
                             if self._sharp_suspect[i] >= cfg.suspect_cycles:
@@ -549,7 +558,7 @@ class SafetyMonitor:
                                     t,
                                     "sharpness_collapse",
                                     f"camera {i} is below "
-                                    f"{cfg.sharpness_ratio}x the others' sharpness in "
+                                    f"{ratio:.4g}x the others' {measure or ''} sharpness in "
                                     f"{frac:.0%} of the judged cells",
                                     i,
                                 )
