@@ -183,3 +183,10 @@ def test_depth_cli_takes_the_calibration(
     assert got == want.tolist()
     assert main(["depth", *names, "--calibration", str(tmp_path / "nope.toml")]) == 2
     assert "no such file" in capsys.readouterr().err
+    small = []
+    for k in range(3):  # footage of another size than the calibration's
+        small.append(str(tmp_path / f"small{k}.png"))
+        cv2.imwrite(small[-1], dim[0][k][::2, ::2])
+    assert main(["depth", *small, "--calibration", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("focusnav: error:") and "the images" in err

@@ -159,9 +159,11 @@ def test_live_cli_on_video_cameras(
     assert "focus 250 did NOT take" in captured.err and "latency p50" in captured.err
 
 
-def test_live_cli_camera_runs_out(
-    clips: list[Path], no_self_test: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+def test_live_cli_video_file_runs_out(
+    clips: list[Path], no_timing_faults: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    # a recording that reaches its end ends the run normally (a device that stops
+    # delivering stays a failure: test_live_cli_device_that_stops_is_a_failure)
     cams = ",".join(str(c) for c in clips)
     code = main(
         [
@@ -171,7 +173,7 @@ def test_live_cli_camera_runs_out(
             "--rate",
             "50",
             "--safety",
-            str(no_self_test),
+            str(no_timing_faults),
             "--slop",
             "1.0",  # grab-time pairing is not under test here (a loaded machine)
             "--bag",
@@ -179,7 +181,9 @@ def test_live_cli_camera_runs_out(
         ]
     )
     captured = capsys.readouterr()
-    assert code == 1 and "delivered no frame" in captured.err
+    assert code == 0, captured.err
+    assert f"the file source {str(clips[0])!r} has no more frames" in captured.err
+    assert "delivered no frame" not in captured.err
     assert captured.out == ""  # --bag alone: nothing on stdout
     msgs = read_mcap(tmp_path / "run")
     topics = {m[0] for m in msgs}

@@ -93,7 +93,9 @@ def test_camera_source_on_video_devices_pairs_by_clock(tmp_path: Path) -> None:
     assert len(stacks) == 4 and src.dropped == 0
     np.testing.assert_array_equal(stacks[2].images[1], clips[1][2])
     np.testing.assert_allclose(np.diff(stacks[0].stamps), 0.001)
-    assert src.error is not None and "delivered no frame" in src.error
+    # a video file "camera" that runs out has ended, it has not failed
+    assert src.error is None
+    assert src.ended == f"the file source {paths[0]!r} has no more frames (end of the recording)"
 
 
 def test_camera_source_drops_unpaired_frames(tmp_path: Path) -> None:

@@ -20,8 +20,12 @@ sharpness) and how stable over the clip. Writes rig.toml, which `focusnav depth`
 and `live` take with --calibration (the safety monitor's floor self-test then expects this
 pattern). Refuses, with exit code 1 and the reasons, when the floor does not separate:
 a row unknown (too little texture), a margin below --min-margin, cells that change label
-over the clip, bottom rows that disagree, no row reading medium, or a pattern that does not
-get nearer towards the bottom of the image.
+over the clip, bottom rows that disagree, no row reading medium (with 2 cameras: floor rows
+reading far), or a pattern that does not get nearer towards the bottom of the image. The
+gain fit needs a clip with broad areas of different brightness: when the cameras' block
+means do not agree closely enough to determine the gains (a uniform floor: what varies is
+texture, which defocus changes), it is refused with exit code 2 (show such a scene, or
+pass --no-gain).
 
 SOURCE is one of:
   videos, one per camera, nearest first      floor_near.avi floor_mid.avi floor_far.avi
@@ -52,7 +56,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("sources", nargs="+", metavar="SOURCE", help="videos, image globs, or a bag")
     p.add_argument("--out", required=True, metavar="rig.toml", help="calibration file to write")
     p.add_argument("--image-topics", metavar="NEAR,MEDIUM,FAR", help="bag image topics")
-    p.add_argument("--slop", type=float, default=0.01, metavar="S", help="bag pairing slop, s")
+    p.add_argument(
+        "--slop", type=float, default=None, metavar="S", help="bag pairing slop, s (0.01)"
+    )
     layout = p.add_mutually_exclusive_group()
     layout.add_argument("--rgb", action="store_true", help="one RGB-multiplexed video (R nearest)")
     layout.add_argument("--sweep", type=int, metavar="N", help="one focus-sweep video, N positions")
@@ -88,7 +94,7 @@ def open_source(args: argparse.Namespace) -> Any:
         if len(sources) != 1:
             raise InputError(f"a bag is one SOURCE, got {len(sources)}")
         topics = [t.strip() for t in args.image_topics.split(",") if t.strip()]
-        return BagSource(sources[0], topics=topics, slop=args.slop)
+        return BagSource(sources[0], topics=topics, slop=0.01 if args.slop is None else args.slop)
     first = Path(sources[0])
     if first.suffix.lower() in VIDEO_SUFFIXES:
         if args.rgb:
@@ -129,10 +135,21 @@ def _table(report: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from focusnav.io.calibration import CalibrationRefused, calibrate_floor, save_calibration
+    from focusnav.io.loop import check_measure, check_slop
 
+    # every option first, before any footage is read
     out = Path(args.out)
+    if out.is_dir():
+        raise InputError(f"--out {str(out)!r} is a directory; name the calibration file to write")
     if out.exists() and not args.force:
         raise InputError(f"--out {str(out)!r} exists; pass --force to overwrite it")
+    if not out.parent.is_dir():
+        raise InputError(f"--out {str(out)!r}: the folder {str(out.parent)!r} does not exist")
+    if args.slop is not None:
+        if not args.image_topics:
+            raise InputError("--slop: pairs the topics of a bag; it needs --image-topics")
+        check_slop(args.slop)
+    check_measure(args.measure)
     if args.max_frames < 1:
         raise InputError(f"--max-frames: expected >= 1, got {args.max_frames}")
     grid = _grid(args.grid)
@@ -161,7 +178,10 @@ def run(args: argparse.Namespace) -> int:
             print(_table(report))
         print(f"focusnav calibrate: refused, {exc}", file=sys.stderr)
         return 1
-    save_calibration(cal, out)
+    try:
+        save_calibration(cal, out)
+    except OSError as exc:
+        raise InputError(f"--out {str(out)!r}: cannot write it: {exc}") from None
     report = cal.report()
     if args.json:
         print(json.dumps({"accepted": True, "out": str(out), **report}, indent=1))

@@ -149,7 +149,9 @@ def run(args: argparse.Namespace) -> int:
             raise InputError("give --calibration or --normalisation, not both")
         from focusnav.io.calibration import load_calibration
 
-        norm = load_calibration(args.calibration).normalisation
+        cal = load_calibration(args.calibration)
+        cal.check_size(images, what="the images")
+        norm = cal.normalisation
     try:
         dm = depth_map(images, grid=grid, measure=args.measure, normalisation=norm, **options)
     except InputError as exc:

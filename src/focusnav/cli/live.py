@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from pathlib import Path
 from typing import Any
 
 from focusnav._util import InputError
@@ -27,6 +29,9 @@ first; the scene motion within each stack is reported as motion_px).
 
 DEV is a device index (0), a device path (/dev/video2), or anything OpenCV opens (a video
 file, an RTSP URL) - a recorded video runs through the same loop.
+
+A video file or image sequence that reaches its end ends the run normally (exit 0, "the
+file source ... has no more frames"); a device that stops delivering is a failure.
 
 Exit code: 0 ok, 1 a fault latched or a camera stopped delivering, 2 bad input or no camera."""
 
@@ -135,18 +140,40 @@ def _open_source(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    from focusnav.io.calibration import load_calibration
     from focusnav.io.loop import (
         BagSink,
         JsonLinesSink,
         UdpSink,
         Viewer,
+        check_measure,
+        check_slop,
         make_pipeline,
         parse_host_port,
         run_live,
     )
+    from focusnav.safety import SafetyConfig
 
-    if args.rate <= 0:
+    # every option first, before a device is opened
+    if not (math.isfinite(args.rate) and args.rate > 0):
         raise InputError(f"--rate: expected a positive number of Hz, got {args.rate}")
+    if args.max_steps is not None and args.max_steps < 1:
+        raise InputError(f"--max-steps: expected >= 1 cycles, got {args.max_steps}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise InputError(f"--duration: expected a positive number of seconds, got {args.duration}")
+    if args.settle < 0:
+        raise InputError(f"--settle: expected >= 0 frames, got {args.settle}")
+    if args.slop is not None:
+        check_slop(args.slop)
+    check_measure(args.measure)
+    _size(args.size)
+    if args.focus:
+        _floats(args.focus, "--focus")
+    calibration = None if args.calibration is None else load_calibration(args.calibration)
+    safety = None if args.safety is None else SafetyConfig.from_toml(args.safety)
+    if args.bag and (Path(args.bag).exists() or not Path(args.bag).parent.is_dir()):
+        what = "exists already" if Path(args.bag).exists() else "is in a folder that does not exist"
+        raise InputError(f"--bag: {args.bag!r} {what}; not overwriting")
     viewer = Viewer() if args.show else None  # fail before opening any device
     udp = parse_host_port(args.udp) if args.udp else None
     source, cameras, slop = _open_source(args)
@@ -161,8 +188,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"focusnav live: {line}", file=sys.stderr)
         pipeline = make_pipeline(
             n_cameras=source.n,
-            calibration=args.calibration,
-            safety=args.safety,
+            calibration=calibration,
+            safety=safety,
             measure=args.measure,
             sync_slop_s=slop if (args.sweep is not None or args.slop is not None) else None,
         )
@@ -181,6 +208,7 @@ def run(args: argparse.Namespace) -> int:
                 max_steps=args.max_steps,
                 duration_s=args.duration,
                 viewer=viewer,
+                expect_size=None if calibration is None else calibration.size,
             )
         finally:
             for sink in sinks:

@@ -55,7 +55,12 @@ def register(subparsers: Any) -> None:
     p.add_argument("--calibration", metavar="rig.toml", help="calibration from focusnav calibrate")
     p.add_argument("--safety", metavar="safety.toml", help="safety thresholds (SafetyConfig TOML)")
     p.add_argument(
-        "--slop", type=float, default=0.01, metavar="S", help="pairing slop, seconds (0.01)"
+        "--slop",
+        type=float,
+        default=None,
+        metavar="S",
+        help="largest spread of header stamps in one stack, s (0.01); also the safety "
+        "monitor's sync_slop_s when given (as in live)",
     )
     p.add_argument(
         "--stamp",
@@ -69,36 +74,68 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from focusnav.io.bags import BagSource
-    from focusnav.io.loop import make_pipeline
-    from focusnav.io.replay import replay_bag
+    from pathlib import Path
 
+    from focusnav.io.bags import BagSource
+    from focusnav.io.calibration import load_calibration
+    from focusnav.io.loop import check_measure, check_slop, make_pipeline
+    from focusnav.io.replay import replay_bag
+    from focusnav.safety import SafetyConfig
+
+    # every option first, before the bag is read or the output created
     topics = [t.strip() for t in args.image_topics.split(",") if t.strip()]
     if len(topics) < 2:
         raise InputError(f"--image-topics: expected >= 2 comma-separated topics, got {topics}")
+    slop = 0.01 if args.slop is None else check_slop(args.slop)
+    check_measure(args.measure)
+    out = Path(args.out)
+    if out.exists() or out.is_symlink():
+        raise InputError(f"--out: bag output {str(out)!r} exists already; not overwriting")
+    if not out.parent.is_dir():
+        raise InputError(f"--out: the folder {str(out.parent)!r} of {str(out)!r} does not exist")
+    calibration = None if args.calibration is None else load_calibration(args.calibration)
+    safety = None if args.safety is None else SafetyConfig.from_toml(args.safety)
     # open once to validate the topics (clear error listing what the bag has) before building
-    with BagSource(args.bag, topics=topics, slop=args.slop, stamp=args.stamp) as probe:
+    with BagSource(args.bag, topics=topics, slop=slop, stamp=args.stamp) as probe:
         n = probe.n
     pipeline = make_pipeline(
-        n_cameras=n, calibration=args.calibration, safety=args.safety, measure=args.measure
+        n_cameras=n,
+        calibration=calibration,
+        safety=safety,
+        measure=args.measure,
+        sync_slop_s=args.slop,  # as live: a --slop given is also the monitor's sync slop
     )
     summary = replay_bag(
-        args.bag, topics=topics, out=args.out, pipeline=pipeline, slop=args.slop, stamp=args.stamp
+        args.bag,
+        topics=topics,
+        out=args.out,
+        pipeline=pipeline,
+        slop=slop,
+        stamp=args.stamp,
+        expect_size=None if calibration is None else calibration.size,
     )
-    if summary.stacks == 0:
-        raise InputError(
-            f"{args.bag}: no stack of {', '.join(topics)} paired within --slop {args.slop:g} s "
-            f"({summary.dropped} messages dropped); try a larger --slop or --stamp log"
-        )
     if args.json:
         print(json.dumps(summary.to_dict(rows=False), indent=1))
     else:
         states = ", ".join(f"{k} {v}" for k, v in sorted(summary.states.items()))
+        extra = ""
+        if summary.missed_cycles:
+            extra += f", {summary.missed_cycles} cycles with no stack"
+        if summary.bad_frames:
+            extra += f", {len(summary.bad_frames)} bad frames"
         print(
-            f"replayed {summary.stacks} stacks ({summary.dropped} unpaired messages dropped) "
-            f"into {summary.out}: {states}"
+            f"replayed {summary.stacks} stacks ({summary.dropped} unpaired messages dropped"
+            f"{extra}) into {summary.out}: {states}"
         )
         print(f"summary: {summary.csv_path}, {summary.json_path}")
+    for problem in summary.bad_frames[:3]:
+        print(f"focusnav replay: bad frame: {problem}", file=sys.stderr)
+    if len(summary.bad_frames) > 3:
+        print(
+            f"focusnav replay: ... and {len(summary.bad_frames) - 3} more bad frames "
+            f"(listed in {summary.json_path})",
+            file=sys.stderr,
+        )
     if summary.faults:
         for fault in summary.faults:
             print(f"focusnav replay: fault: {fault}", file=sys.stderr)

@@ -35,9 +35,12 @@ __all__ = [
     "DEPTH_UNKNOWN",
     "IMAGE_TYPES",
     "SIM_EPOCH_NS",
+    "BadStack",
     "BagRecorder",
     "BagSource",
+    "CorruptMessage",
     "SimBagRecorder",
+    "UndecodableFrame",
     "bag_topics",
     "decode_image",
     "labels_to_mono8",
@@ -106,6 +109,29 @@ def mono8_to_labels(image: np.ndarray) -> np.ndarray:
     return out.astype(np.int8)
 
 
+class CorruptMessage(InputError):
+    """One image message whose pixels cannot be read (empty, truncated, undecodable).
+
+    Unlike an unsupported encoding (the whole topic is unusable: bad input), this is one bad
+    frame from the sensor or the recorder; :func:`focusnav.io.replay.replay_bag` hands it to
+    the safety layer instead of stopping.
+    """
+
+
+class UndecodableFrame:
+    """Stands in for a camera frame whose message could not be decoded.
+
+    It is not an image, so the safety monitor's frame checks reject the stack holding it
+    (``bad_input``, naming the camera): a corrupt frame in a log is a sensor fault.
+    """
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+
+    def __repr__(self) -> str:
+        return f"UndecodableFrame({self.reason!r})"
+
+
 def _ns(sec: int, nanosec: int) -> int:
     return int(sec) * 1_000_000_000 + int(nanosec)
 
@@ -129,16 +155,20 @@ def decode_image(msg: Any, msgtype: str, *, what: str = "image") -> np.ndarray:
 
     Raises
     ------
+    CorruptMessage
+        Empty image, truncated data, undecodable compressed data (one bad frame).
     InputError
-        Unsupported encoding (naming it), truncated data, undecodable compressed data.
+        Unsupported message type or encoding (naming it).
     """
     import cv2
 
     data = np.asarray(msg.data, dtype=np.uint8)
     if msgtype == COMPRESSED:
+        if data.size == 0:
+            raise CorruptMessage(f"{what}: the CompressedImage is empty (0 bytes of data)")
         decoded = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
         if decoded is None:
-            raise InputError(
+            raise CorruptMessage(
                 f"{what}: cannot decode CompressedImage data (format {msg.format!r}, "
                 f"{data.size} bytes)"
             )
@@ -159,8 +189,12 @@ def decode_image(msg: Any, msgtype: str, *, what: str = "image") -> np.ndarray:
             f"{', '.join(ENCODINGS)}"
         )
     row = w * channels * itemsize
-    if h < 1 or w < 1 or step < row or data.size < h * step:
-        raise InputError(
+    if h < 1 or w < 1:
+        raise CorruptMessage(
+            f"{what}: the image is empty (height {h}, width {w}, {enc}, {data.size} bytes)"
+        )
+    if step < row or data.size < h * step:
+        raise CorruptMessage(
             f"{what}: {h}x{w} {enc} image with step {step} needs {h * step} bytes "
             f"(step >= {row}), got {data.size}"
         )
@@ -174,6 +208,40 @@ def decode_image(msg: Any, msgtype: str, *, what: str = "image") -> np.ndarray:
     if enc == "rgb8":
         pix = pix[:, :, ::-1]
     return bgr_to_grey(np.ascontiguousarray(pix), what=what)
+
+
+@dataclass(frozen=True)
+class BadStack:
+    """A paired set of messages that does not make a stack (see :meth:`BagSource.items`).
+
+    Attributes
+    ----------
+    index : int
+        Position in the bag's sequence of paired sets, like :attr:`Stack.index`.
+    frames : list
+        Per camera, nearest first: the decoded (H, W) pixels, or an
+        :class:`UndecodableFrame`. Handed to the safety layer as this cycle's images.
+    stamps_ns, log_ns : (n,) ndarray of int64, nanoseconds
+        The messages' chosen stamps and bag log times.
+    problems : list of str
+        What is wrong, naming the topic and stamp.
+    """
+
+    index: int
+    frames: list[Any]
+    stamps_ns: np.ndarray
+    log_ns: np.ndarray
+    problems: list[str]
+
+    @property
+    def stamps(self) -> np.ndarray:
+        """Per-camera stamps, seconds."""
+        return np.asarray(self.stamps_ns, dtype=np.float64) * 1e-9
+
+    @property
+    def t(self) -> float:
+        """The newest stamp, seconds (as :attr:`Stack.t`)."""
+        return float(self.stamps.max())
 
 
 @dataclass(frozen=True)
@@ -277,6 +345,9 @@ class BagSource(FrameSource):
                 )
         self.msgtypes = [have[t] for t in self.topics]
         self.bag_topics = dict(have)
+        #: newest stamp / log time (ns) of any image message read so far
+        self.latest_ns: int | None = None
+        self.latest_log_ns: int | None = None
 
     @property
     def pairing_dropped(self) -> list[int]:
@@ -284,6 +355,25 @@ class BagSource(FrameSource):
         return list(self._pairer.dropped)
 
     def __iter__(self) -> Iterator[Stack]:
+        for item in self.items():
+            if isinstance(item, BadStack):
+                corrupt = any(isinstance(f, UndecodableFrame) for f in item.frames)
+                raise (CorruptMessage if corrupt else InputError)("; ".join(item.problems))
+            yield item
+
+    def items(self) -> Iterator[Stack | BadStack]:
+        """Like iterating the source, but a set of paired messages that does not decode into
+        a stack (a corrupt or empty message, topics of different sizes) comes as a
+        :class:`BadStack` instead of raising.
+
+        While it runs, :attr:`latest_ns` and :attr:`latest_log_ns` follow the newest stamp
+        and log time of any image message read (paired or not): the bag's own clock.
+
+        Raises
+        ------
+        InputError
+            Unsupported message type or encoding, undeserialisable messages, zero stamps.
+        """
         if self._opened is None:
             raise InputError(f"bag {str(self.path)!r}: the source is closed")
         reader = self._opened.reader
@@ -307,6 +397,9 @@ class BagSource(FrameSource):
                     )
             else:
                 st_ns = int(log_ns)
+            self.latest_ns = st_ns if self.latest_ns is None else max(self.latest_ns, st_ns)
+            lg = int(log_ns)
+            self.latest_log_ns = lg if self.latest_log_ns is None else max(self.latest_log_ns, lg)
             for group in self._pairer.push(k, st_ns * 1e-9, (st_ns, int(log_ns), msg)):
                 yield self._stack(group, index)
                 index += 1
@@ -315,21 +408,30 @@ class BagSource(FrameSource):
         for line in self._pairer.drop_notes:
             self.note(line)
 
-    def _stack(self, group: tuple[tuple[float, Any], ...], index: int) -> Stack:
-        planes = []
-        for (_, (st_ns, _log, msg)), topic, msgtype in zip(
-            group, self.topics, self.msgtypes, strict=True
-        ):
-            planes.append(decode_image(msg, msgtype, what=f"{topic} at {st_ns} ns"))
-        shapes = {(p.shape, p.dtype.name) for p in planes}
-        if len(shapes) != 1:
-            desc = ", ".join(
-                f"{t} {p.shape} {p.dtype.name}" for t, p in zip(self.topics, planes, strict=True)
-            )
-            raise InputError(f"stack {index}: the image topics differ in size or depth: {desc}")
+    def _stack(self, group: tuple[tuple[float, Any], ...], index: int) -> Stack | BadStack:
         stamps_ns = np.array([item[0] for _, item in group], dtype=np.int64)
         log_ns = np.array([item[1] for _, item in group], dtype=np.int64)
         self.dropped = sum(self._pairer.dropped)
+        planes: list[Any] = []
+        problems: list[str] = []
+        for (_, (st_ns, _log, msg)), topic, msgtype in zip(
+            group, self.topics, self.msgtypes, strict=True
+        ):
+            try:
+                planes.append(decode_image(msg, msgtype, what=f"{topic} at {st_ns} ns"))
+            except CorruptMessage as exc:
+                planes.append(UndecodableFrame(str(exc)))
+                problems.append(str(exc))
+        if not problems:
+            shapes = {(p.shape, p.dtype.name) for p in planes}
+            if len(shapes) != 1:
+                desc = ", ".join(
+                    f"{t} {p.shape} {p.dtype.name}"
+                    for t, p in zip(self.topics, planes, strict=True)
+                )
+                problems.append(f"stack {index}: the image topics differ in size or depth: {desc}")
+        if problems:
+            return BadStack(index, planes, stamps_ns, log_ns, problems)
         return Stack(
             images=np.stack(planes),
             stamps=stamps_ns * 1e-9,

@@ -51,6 +51,7 @@ __all__ = [
     "Calibration",
     "CalibrationRefused",
     "calibrate_floor",
+    "check_footage_size",
     "load_calibration",
     "save_calibration",
 ]
@@ -143,6 +144,33 @@ class Calibration:
             )
         return rig.with_updates(grid=self.grid)
 
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) of the footage, pixels."""
+        return (int(self.width_px), int(self.height_px))
+
+    def check_size(self, images: Any, *, what: str = "the footage") -> None:
+        """Refuse images of another size than the calibration's footage.
+
+        The floor pattern (which rows read which label) and the gains were learned at
+        ``width_px`` x ``height_px``; other footage (another resolution or crop) is not what
+        was calibrated. The loader cannot check this (it sees no footage): the tools that
+        apply a calibration call this on their first stack.
+
+        Parameters
+        ----------
+        images : (..., H, W) ndarray
+            A stack or a frame.
+        what : str
+            Name of the footage in the message.
+
+        Raises
+        ------
+        ConfigError
+            When the size differs, naming both.
+        """
+        check_footage_size(self.size, images, what=what)
+
     def monitor(self, config: Any = None, *, rig: Any = None) -> Any:
         """A :class:`focusnav.SafetyMonitor` whose floor checks expect ``floor_labels``."""
         from focusnav.safety import SafetyConfig, SafetyMonitor
@@ -172,6 +200,35 @@ class Calibration:
         }
 
 
+def check_footage_size(size: tuple[int, int], images: Any, *, what: str = "the footage") -> None:
+    """Refuse images whose size is not ``size`` = (width, height) of a calibration's footage.
+
+    Parameters
+    ----------
+    size : (int, int), px
+        ``Calibration.size``.
+    images : (..., H, W) ndarray
+        A stack or a frame.
+    what : str
+        Name of the footage in the message.
+
+    Raises
+    ------
+    ConfigError
+        When the sizes differ, naming both.
+    """
+    shape = np.shape(images)
+    if len(shape) < 2:
+        raise InputError(f"{what}: expected (..., H, W) images, got shape {shape}")
+    h, w = int(shape[-2]), int(shape[-1])
+    if (w, h) != (int(size[0]), int(size[1])):
+        raise ConfigError(
+            f"calibration: made from {size[0]}x{size[1]} px footage (rig.width_px, "
+            f"rig.height_px), but {what} is {w}x{h} px; calibrate this camera setup "
+            "(focusnav calibrate) or give footage of the calibrated size"
+        )
+
+
 def _r(x: float) -> float | None:
     return round(float(x), 4) if math.isfinite(float(x)) else None
 
@@ -189,6 +246,7 @@ def calibrate_floor(
     floor_rows: int = 2,
     source: str = "",
     depth_options: Mapping[str, Any] | None = None,
+    min_gain_correlation: float = 0.99,
 ) -> Calibration:
     """Learn the gain normalisation and the floor's label pattern from a clear-floor clip.
 
@@ -219,6 +277,13 @@ def calibrate_floor(
         Recorded in the file.
     depth_options : mapping, optional
         Further options of :func:`focusnav.depth_map`.
+    min_gain_correlation : float
+        The gain fit (:meth:`focusnav.GainNormalisation.fit`, its ``min_correlation``)
+        regresses camera 0's 32 px block means on each camera's and is refused when they
+        correlate less than this (0..1). Block means agree across cameras only where the
+        scene has broad areas of different brightness; on a uniform floor what varies from
+        block to block is texture, which defocus blurs differently in each camera, and the
+        slope shrinks by about the correlation (0.84 gives a 16 % gain error).
 
     Returns
     -------
@@ -232,7 +297,7 @@ def calibrate_floor(
         get nearer towards the bottom of the image (not a floor). ``.reasons`` lists them,
         ``.calibration`` holds what was measured.
     InputError
-        Too few stacks, inconsistent shapes, or a failed gain fit.
+        Too few stacks, inconsistent shapes, or a failed or undetermined gain fit.
     """
     from focusnav.perception import GainNormalisation, depth_map
 
@@ -255,7 +320,7 @@ def calibrate_floor(
     norm = None
     if fit_gain:
         try:
-            norm = GainNormalisation.fit(frames)
+            norm = GainNormalisation.fit(frames, min_correlation=min_gain_correlation)
         except InputError as exc:
             raise InputError(f"gain normalisation: {exc} (or calibrate with no gain fit)") from None
     opts = dict(depth_options or {})
@@ -319,6 +384,12 @@ def calibrate_floor(
             reasons.append(
                 f"no row reads medium (row labels {row_labels}): the dropoff check needs floor "
                 "rows in the medium band; change the pitch or height of the cameras"
+            )
+        elif n == 2 and max(row_labels[bottom]) == 0:
+            reasons.append(
+                f"the floor rows read far (row labels {row_labels}): nothing reads farther, so "
+                "the dropoff check could never see a dropoff; with 2 cameras the floor rows "
+                "must read close; change the pitch or height of the cameras"
             )
     cal = Calibration(
         normalisation=norm,

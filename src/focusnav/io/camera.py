@@ -72,6 +72,15 @@ class FocusReport:
         }
 
 
+def _is_file(device: Device) -> bool:
+    """A device that is a recording (video file or image-sequence pattern), not a camera."""
+    if not isinstance(device, str) or "://" in device:
+        return False
+    from pathlib import Path
+
+    return Path(device).is_file() or ("%" in device and Path(device).parent.is_dir())
+
+
 def _set_focus(cap: Any, value: float) -> tuple[float | None, bool]:
     import cv2
 
@@ -110,7 +119,9 @@ class CameraSource(FrameSource):
         Driver frame buffer (1: always the freshest frame, where supported).
     max_failures : int
         Consecutive failed grabs of one camera before the source gives up (its iteration
-        ends and :attr:`error` says why).
+        ends and :attr:`error` says why). A file device (a video file or an image-sequence
+        pattern such as ``img_%03d.png``) that stops delivering has reached its end: that
+        is no error, :attr:`ended` says so.
 
     Raises
     ------
@@ -149,6 +160,8 @@ class CameraSource(FrameSource):
         self.stamps_on_clock = True
         self.max_failures = int(max_failures)
         self.error: str | None = None
+        #: why a file device's iteration ended (its end was reached), else None
+        self.ended: str | None = None
         self.n = 3 if self.layout == "rgb" else len(self.devices)
         self._pairer = StampPairer(
             len(self.devices), slop=slop, names=[f"camera {d}" for d in self.devices]
@@ -204,6 +217,13 @@ class CameraSource(FrameSource):
                 got = self._grab(k)
                 if got is None:
                     failures[k] += 1
+                    if failures[k] >= self.max_failures and _is_file(self.devices[k]):
+                        self.ended = (
+                            f"the file source {self.devices[k]!r} has no more frames "
+                            "(end of the recording)"
+                        )
+                        self.note(self.ended)
+                        return
                     if failures[k] >= self.max_failures:
                         self.error = (
                             f"camera {self.devices[k]!r} delivered no frame in "

@@ -30,10 +30,34 @@ __all__ = [
     "LiveReport",
     "UdpSink",
     "Viewer",
+    "check_measure",
+    "check_slop",
     "make_pipeline",
     "run_live",
     "step_record",
 ]
+
+
+def check_measure(measure: str | None, *, what: str = "--measure") -> str | None:
+    """Validate a focus-measure name (``None``: the default); the error names the choices."""
+    from focusnav._util import did_you_mean
+    from focusnav.perception import MEASURES
+
+    if measure is not None and measure not in MEASURES:
+        raise ConfigError(
+            f"{what}: unknown focus measure {measure!r}{did_you_mean(str(measure), MEASURES)}; "
+            f"expected one of {', '.join(MEASURES)}"
+        )
+    return measure
+
+
+def check_slop(slop: float, *, what: str = "--slop") -> float:
+    """Validate a pairing slop that is also the safety monitor's ``sync_slop_s``: > 0 s."""
+    if isinstance(slop, bool) or not (
+        isinstance(slop, int | float) and math.isfinite(slop) and slop > 0
+    ):
+        raise InputError(f"{what}: expected a positive finite number of seconds, got {slop!r}")
+    return float(slop)
 
 
 def make_pipeline(
@@ -71,6 +95,7 @@ def make_pipeline(
     from focusnav.runtime import Pipeline
     from focusnav.safety import SafetyConfig, SafetyMonitor
 
+    check_measure(measure, what="measure")
     cal = calibration
     if isinstance(cal, str | Path):
         cal = load_calibration(cal)
@@ -82,7 +107,7 @@ def make_pipeline(
     elif cfg is None:
         cfg = SafetyConfig()
     if sync_slop_s is not None:
-        cfg = replace(cfg, sync_slop_s=float(sync_slop_s))
+        cfg = replace(cfg, sync_slop_s=check_slop(sync_slop_s, what="sync_slop_s"))
     rig = Rig()
     if cal is not None:
         if cal.n_cameras != n_cameras:
@@ -352,13 +377,17 @@ def run_live(
     max_steps: int | None = None,
     duration_s: float | None = None,
     viewer: Viewer | None = None,
+    expect_size: tuple[int, int] | None = None,
 ) -> LiveReport:
     """Run the live loop until the source ends, ``max_steps`` or ``duration_s``.
 
     Each cycle takes the source's next stack, runs ``pipeline.step``, and sends the safe
-    command to every sink; then it sleeps until the next period. When the source ends or
-    fails, one more cycle runs with no images (the safety layer answers with a stop), and a
-    final zero command (reason ``"shutdown"``) goes to the sinks.
+    command to every sink; then it sleeps until the next period. When the source blocked for
+    longer than the safety monitor's frame timeout (and 1.5 periods) before delivering a
+    stack, a cycle with no images runs first, so the watchdog judges the stall. When the source
+    ends or fails, one more cycle runs with no images (the safety layer answers with a
+    stop), and a final zero command (reason ``"shutdown"``) goes to the sinks. A file
+    source (a video or image sequence) that reaches its end says so in ``ended``.
 
     Parameters
     ----------
@@ -372,8 +401,13 @@ def run_live(
         clock (live cameras).
     sleep : callable (seconds) -> None
     max_steps : int, optional
+        Stop after this many cycles (>= 1).
     duration_s : float, s, optional
+        Stop after this long (> 0).
     viewer : Viewer, optional
+    expect_size : (width, height), px, optional
+        The calibration's footage size (``Calibration.size``): a first stack of another
+        size raises ConfigError.
 
     Returns
     -------
@@ -381,7 +415,22 @@ def run_live(
     """
     if not (isinstance(rate, int | float) and math.isfinite(rate) and rate > 0):
         raise InputError(f"rate: expected a positive number of Hz, got {rate!r}")
+    if max_steps is not None and (
+        isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1
+    ):
+        raise InputError(f"max_steps: expected an int >= 1 cycles, got {max_steps!r}")
+    if duration_s is not None and not (
+        isinstance(duration_s, int | float)
+        and not isinstance(duration_s, bool)
+        and math.isfinite(duration_s)
+        and duration_s > 0
+    ):
+        raise InputError(
+            f"duration_s: expected a positive finite number of seconds, got {duration_s!r}"
+        )
     period = 1.0 / float(rate)
+    cfg = getattr(getattr(pipeline, "monitor", None), "config", None)
+    timeout = float(getattr(cfg, "frame_timeout_s", math.inf))
     report = LiveReport()
     on_clock = _stamps_on_clock(source)
     start = clock()
@@ -408,14 +457,26 @@ def run_live(
             if duration_s is not None and clock() - start >= duration_s:
                 report.ended = f"{duration_s:g} s elapsed"
                 break
+            asked = clock()
             stack = next(frames, None)
             now = max(clock(), last_t)
             last_t = now
             if stack is None:
                 err = getattr(source, "error", None)
-                report.ended = err or "the source has no more frames"
+                report.ended = (
+                    err or getattr(source, "ended", None) or "the source has no more frames"
+                )
                 emit(pipeline.step(now, None), None, None)
                 break
+            if expect_size is not None:
+                from focusnav.io.calibration import check_footage_size
+
+                check_footage_size(expect_size, stack.images, what=f"stack {stack.index}")
+                expect_size = None  # a later change of size is the monitor's
+            if report.steps and now - asked > max(timeout, 1.5 * period):
+                # the source blocked past a cycle and the frame timeout: cycles went by with
+                # no stack, and the same safety code as in replay and sim judges the gap
+                emit(pipeline.step(now, None), None, None)
             if on_clock:
                 t_frame = float(stack.stamps.max())
                 result = pipeline.step(now, stack.images, stamps=stack.stamps)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -11,7 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from focusnav.io.bags import BagRecorder, BagSource, StampKind
+from focusnav._util import FocusnavError, InputError
+from focusnav.io.bags import BadStack, BagRecorder, BagSource, StampKind
+from focusnav.io.calibration import check_footage_size
 
 __all__ = ["ReplaySummary", "replay_bag"]
 
@@ -21,13 +24,21 @@ SUMMARY_JSON = "focusnav_summary.json"
 
 @dataclass
 class ReplaySummary:
-    """What a replay did; ``rows`` has one dict per stack."""
+    """What a replay did; ``rows`` has one dict per control cycle.
+
+    ``stacks`` counts the paired sets (including those with ``bad_frames``: messages that
+    did not decode, or topics of different sizes), ``missed_cycles`` the control cycles in
+    which no stack arrived (their rows have ``index`` None), ``cycles`` the rows.
+    """
 
     bag: str
     out: str
     topics: list[str]
     stacks: int = 0
     dropped: int = 0
+    cycles: int = 0
+    missed_cycles: int = 0
+    bad_frames: list[str] = field(default_factory=list)
     states: dict[str, int] = field(default_factory=dict)
     faults: list[str] = field(default_factory=list)
     rows: list[dict[str, Any]] = field(default_factory=list)
@@ -41,6 +52,9 @@ class ReplaySummary:
             "topics": self.topics,
             "stacks": self.stacks,
             "dropped": self.dropped,
+            "cycles": self.cycles,
+            "missed_cycles": self.missed_cycles,
+            "bad_frames": self.bad_frames,
             "states": self.states,
             "faults": self.faults,
             "csv": self.csv_path,
@@ -59,6 +73,39 @@ def _labels_text(labels: np.ndarray | None) -> str:
     )
 
 
+def _cycle_s(pipeline: Any) -> tuple[float, float]:
+    """The control period and the frame timeout of ``pipeline``'s safety monitor, s."""
+    cfg = getattr(getattr(pipeline, "monitor", None), "config", None)
+    if cfg is None:
+        from focusnav.safety import SafetyConfig
+
+        cfg = SafetyConfig()
+    return float(cfg.cycle_s), float(cfg.frame_timeout_s)
+
+
+def _missed_cycles(
+    last_ns: int, next_ns: int, *, cycle_ns: int, timeout_ns: int, end: bool = False
+) -> tuple[list[int], int]:
+    """Cycle times (ns) after ``last_ns`` at which no stack arrived before ``next_ns``.
+
+    A cycle at ``last + k * cycle`` is missed when the next stack comes more than half a
+    period after it (jitter is not a dropout), or, at the ``end`` of the bag, when the bag's
+    clock reached it. Returns the times to step (up to the first beyond the frame timeout:
+    by then the watchdog has judged the gap; later ones would only repeat its stop) and how
+    many cycles were missed in all.
+    """
+    if next_ns <= last_ns:
+        return [], 0
+    span = next_ns - last_ns
+    count = span // cycle_ns if end else max(0, (2 * span - cycle_ns - 1) // (2 * cycle_ns))
+    times: list[int] = []
+    for k in range(1, int(count) + 1):
+        times.append(last_ns + k * cycle_ns)
+        if k * cycle_ns > timeout_ns:
+            break
+    return times, int(count)
+
+
 def replay_bag(
     bag: str | Path,
     *,
@@ -68,8 +115,18 @@ def replay_bag(
     slop: float = 0.01,
     stamp: StampKind = "header",
     progress: bool = True,
+    expect_size: tuple[int, int] | None = None,
 ) -> ReplaySummary:
     """Run every stack of ``topics`` in ``bag`` through ``pipeline``; record into ``out``.
+
+    The bag's own clock drives the pipeline as a live clock would: the control cycles in
+    which no stack arrived (a gap of more than half a period, ``SafetyConfig.cycle_s``, after
+    a cycle; and the end of the bag when image messages go on but no longer pair) are
+    stepped with no images, so the frame-timeout watchdog judges every dropout. A paired
+    set that does not decode (a corrupt or empty message, topics of different sizes) is
+    handed to the safety layer as that cycle's bad frame, which latches a fault; the replay
+    carries on and the summary is written. When no stack of the bag decodes at all, that is
+    bad input (InputError).
 
     Parameters
     ----------
@@ -81,7 +138,8 @@ def replay_bag(
         Output rosbag2 directory (MCAP storage); must not exist. It receives
         ``/focusnav/depth_map``, ``/cmd_vel``, ``/cmd_vel_stamped`` and ``/focusnav/status``,
         stamped with the stack's newest header stamp and logged at the newest source log
-        time, plus ``focusnav_summary.csv`` and ``focusnav_summary.json``.
+        time, plus ``focusnav_summary.csv`` and ``focusnav_summary.json``. When the replay
+        fails with bad input, the output it created is removed.
     pipeline : focusnav.runtime.Pipeline
     slop : float, s
         Pairing slop for the topics' stamps.
@@ -89,55 +147,153 @@ def replay_bag(
         Pair by header stamps (default) or bag log times.
     progress : bool
         tqdm progress bar on stderr (only on a terminal).
+    expect_size : (width, height), px, optional
+        The calibration's footage size (``Calibration.size``): footage of another size is
+        refused at its first stack.
 
     Returns
     -------
     ReplaySummary
+
+    Raises
+    ------
+    InputError
+        ``out`` exists, a topic is missing or not an image, an unsupported encoding, no
+        stack paired or none decoded, or footage of another size than ``expect_size``.
     """
+    out_path = Path(out)
+    if out_path.exists() or out_path.is_symlink():
+        raise InputError(f"bag output {str(out_path)!r} exists already; not overwriting")
+    source = BagSource(bag, topics=topics, slop=slop, stamp=stamp)  # validates the topics
+    try:
+        return _replay(
+            source,
+            bag,
+            topics,
+            out_path,
+            pipeline,
+            slop=slop,
+            progress=progress,
+            expect_size=expect_size,
+        )
+    except FocusnavError:
+        # bad input found part-way: do not leave a half-written output behind (it did not
+        # exist before this run, checked above)
+        if out_path.is_dir() and not out_path.is_symlink():
+            shutil.rmtree(out_path, ignore_errors=True)
+        elif out_path.exists() or out_path.is_symlink():
+            out_path.unlink(missing_ok=True)
+        raise
+
+
+def _replay(
+    source: BagSource,
+    bag: str | Path,
+    topics: Sequence[str],
+    out_path: Path,
+    pipeline: Any,
+    *,
+    slop: float,
+    progress: bool,
+    expect_size: tuple[int, int] | None,
+) -> ReplaySummary:
     from tqdm import tqdm
 
-    out_path = Path(out)
-    source = BagSource(bag, topics=topics, slop=slop, stamp=stamp)
     summary = ReplaySummary(bag=str(bag), out=str(out_path), topics=list(source.topics))
+    cycle, timeout = _cycle_s(pipeline)
+    cycle_ns, timeout_ns = round(cycle * 1e9), round(timeout * 1e9)
+    last: tuple[int, int] | None = None  # (stamp_ns, log_ns) of the last cycle with a stack
+    bad_stacks = 0
+
     with source, BagRecorder(out_path) as rec:
-        bar = tqdm(desc="replay", unit="stack", disable=None if progress else True, leave=False)
-        try:
-            for stack in source:
-                assert stack.stamps_ns is not None
-                stamp_ns = int(stack.stamps_ns.max())
-                log_ns = int(np.asarray(stack.extra["log_ns"]).max())
-                result = pipeline.step(stack.t, stack.images, stamps=stack.stamps)
-                labels = None if result.depth is None else np.asarray(result.depth.labels)
-                if labels is not None:
-                    rec.write_depth(stamp_ns, labels, log_ns=log_ns)
-                rec.write_cmd(stamp_ns, result.command.v, result.command.omega, log_ns=log_ns)
-                status = {
-                    "state": result.state,
+
+        def step(
+            stamp_ns: int,
+            log_ns: int,
+            images: Any,
+            stamps: np.ndarray | None,
+            index: int | None,
+        ) -> None:
+            t = stamp_ns * 1e-9
+            if images is None:
+                result = pipeline.step(t, None)
+            else:
+                result = pipeline.step(t, images, stamps=stamps)
+            labels = None if result.depth is None else np.asarray(result.depth.labels)
+            if labels is not None:
+                rec.write_depth(stamp_ns, labels, log_ns=log_ns)
+            rec.write_cmd(stamp_ns, result.command.v, result.command.omega, log_ns=log_ns)
+            status = {
+                "state": result.state,
+                "reason": result.command.reason,
+                "events": list(result.events),
+            }
+            rec.write_status(stamp_ns, json.dumps(status), log_ns=log_ns)
+            summary.cycles += 1
+            summary.states[result.state] = summary.states.get(result.state, 0) + 1
+            if result.state == "fault":
+                summary.faults.extend(e for e in result.events if e not in summary.faults)
+            summary.rows.append(
+                {
+                    "index": index,
+                    "stamp_ns": stamp_ns,
+                    "log_ns": log_ns,
+                    "labels": None if labels is None else labels.tolist(),
+                    "v": result.command.v,
+                    "omega": result.command.omega,
                     "reason": result.command.reason,
+                    "state": result.state,
                     "events": list(result.events),
                 }
-                rec.write_status(stamp_ns, json.dumps(status), log_ns=log_ns)
+            )
+
+        def fill(until_ns: int, *, end: bool = False) -> None:
+            if last is None:
+                return
+            times, missed = _missed_cycles(
+                last[0], until_ns, cycle_ns=cycle_ns, timeout_ns=timeout_ns, end=end
+            )
+            summary.missed_cycles += missed
+            for t_ns in times:
+                step(t_ns, last[1] + (t_ns - last[0]), None, None, None)
+
+        bar = tqdm(desc="replay", unit="stack", disable=None if progress else True, leave=False)
+        try:
+            for item in source.items():
+                stamp_ns = int(np.asarray(item.stamps_ns).max())
+                if isinstance(item, BadStack):
+                    log_ns = int(np.asarray(item.log_ns).max())
+                    images: Any = item.frames
+                    summary.bad_frames.extend(item.problems)
+                    bad_stacks += 1
+                else:
+                    log_ns = int(np.asarray(item.extra["log_ns"]).max())
+                    images = item.images
+                    if expect_size is not None:
+                        check_footage_size(expect_size, images, what=f"{bag} stack {item.index}")
+                        expect_size = None  # a later change of size is the monitor's
+                fill(stamp_ns)
+                step(stamp_ns, log_ns, images, item.stamps, item.index)
+                last = (stamp_ns, log_ns)
                 summary.stacks += 1
-                summary.states[result.state] = summary.states.get(result.state, 0) + 1
-                if result.state == "fault":
-                    summary.faults.extend(e for e in result.events if e not in summary.faults)
-                summary.rows.append(
-                    {
-                        "index": stack.index,
-                        "stamp_ns": stamp_ns,
-                        "log_ns": log_ns,
-                        "labels": None if labels is None else labels.tolist(),
-                        "v": result.command.v,
-                        "omega": result.command.omega,
-                        "reason": result.command.reason,
-                        "state": result.state,
-                        "events": list(result.events),
-                    }
-                )
                 bar.update(1)
+            if source.latest_ns is not None:
+                fill(source.latest_ns, end=True)  # streams that stopped pairing before the end
         finally:
             bar.close()
         summary.dropped = source.dropped
+    if summary.stacks == 0:
+        raise InputError(
+            f"{bag}: no stack of {', '.join(topics)} paired within --slop {slop:g} s "
+            f"({summary.dropped} messages dropped); try a larger --slop or --stamp log"
+        )
+    if bad_stacks == summary.stacks:
+        # not one frame of the log reads: that is how the bag was written, not a sensor fault
+        more = len(summary.bad_frames) - 1
+        raise InputError(
+            f"{bag}: none of the {summary.stacks} stacks of {', '.join(topics)} decodes: "
+            f"{summary.bad_frames[0]}" + (f" (and {more} more bad frames)" if more else "")
+        )
     summary.csv_path = str(out_path / SUMMARY_CSV)
     summary.json_path = str(out_path / SUMMARY_JSON)
     with open(summary.csv_path, "w", newline="", encoding="utf-8") as f:
@@ -148,7 +304,7 @@ def replay_bag(
         for row in summary.rows:
             writer.writerow(
                 [
-                    row["index"],
+                    "" if row["index"] is None else row["index"],
                     row["stamp_ns"],
                     row["log_ns"],
                     repr(row["v"]),

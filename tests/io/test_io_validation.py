@@ -1,0 +1,396 @@
+"""Replay's watchdog on the bag's clock, bad frames, clean-up, and up-front option checks."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from _bags import TOPICS, noisy_stacks, write_rosbags
+from _media import keyboard
+
+from focusnav.cli import main
+from focusnav.io import make_pipeline, run_live, save_calibration
+from focusnav.io.stack import FrameSource, Stack
+
+T0_NS = 1_700_000_000_000_000_000
+
+
+@pytest.fixture(scope="module")
+def stacks() -> list[np.ndarray]:
+    return noisy_stacks(keyboard(["32", "16", "01"]), 12, seed=7)
+
+
+@pytest.fixture()
+def no_self_test(tmp_path: Path) -> Path:
+    # the keyboard is not a floor: switch the floor self-test off, knowingly
+    p = tmp_path / "safety.toml"
+    p.write_text("[safety]\nfloor_self_test = false\n")
+    return p
+
+
+def write_bag(
+    path: Path,
+    stacks: Sequence[np.ndarray],
+    *,
+    times_s: Sequence[float],
+    offsets_s: Sequence[float] = (0.0, 0.0015, 0.003),
+    skip: Sequence[tuple[int, int]] = (),
+    corrupt: Sequence[tuple[int, int]] = (),
+) -> Path:
+    """Image messages of stack i, camera k at ``times_s[i] + offsets_s[k]``; ``skip`` lists
+    (i, k) not written, ``corrupt`` (i, k) written with a truncated buffer."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    msgs = []
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = [writer.add_connection(t, "sensor_msgs/msg/Image", typestore=ts) for t in TOPICS]
+        for i, stack in enumerate(stacks):
+            for k, img in enumerate(stack):
+                if (i, k) in skip:
+                    continue
+                st = T0_NS + round((times_s[i] + offsets_s[k]) * 1e9)
+                h, w = img.shape
+                data = img.reshape(-1)[: 10 if (i, k) in corrupt else None]
+                msg = T["sensor_msgs/msg/Image"](
+                    header=T["std_msgs/msg/Header"](
+                        stamp=T["builtin_interfaces/msg/Time"](sec=st // 10**9, nanosec=st % 10**9),
+                        frame_id="c",
+                    ),
+                    height=h,
+                    width=w,
+                    encoding="mono8",
+                    is_bigendian=0,
+                    step=w,
+                    data=np.ascontiguousarray(data),
+                )
+                msgs.append((st + 1_000_000, conns[k], ts.serialize_cdr(msg, msg.__msgtype__)))
+        for log, conn, data in sorted(msgs, key=lambda m: m[0]):
+            writer.write(conn, log, data)
+    return path
+
+
+def replay(bag: Path, out: Path, *extra: str) -> int:
+    return main(["replay", str(bag), "--image-topics", ",".join(TOPICS), "--out", str(out), *extra])
+
+
+def summary(out: Path) -> dict:
+    return json.loads((out / "focusnav_summary.json").read_text())
+
+
+# ------------------------------------------------------------- finding 1: the watchdog
+
+
+def test_replay_gap_in_the_bag_latches_frame_timeout(
+    tmp_path: Path, stacks: list[np.ndarray], no_self_test: Path, capsys: pytest.CaptureFixture
+) -> None:
+    times = [0.25 * i for i in range(6)] + [1.25 + 3.25 + 0.25 * i for i in range(6)]
+    bag = write_bag(tmp_path / "gap", stacks, times_s=times)
+    code = replay(bag, tmp_path / "out", "--safety", str(no_self_test))
+    err = capsys.readouterr().err
+    assert code == 1 and "frame_timeout: no stack for 0.750 s" in err
+    s = summary(tmp_path / "out")
+    assert s["missed_cycles"] == 12 and s["stacks"] == 12
+    missed = [r for r in s["rows"] if r["index"] is None]
+    assert missed and missed[-1]["state"] == "fault" and missed[-1]["v"] == 0.0
+
+
+def test_replay_camera_that_stops_latches_frame_timeout_at_the_end(
+    tmp_path: Path, stacks: list[np.ndarray], no_self_test: Path, capsys: pytest.CaptureFixture
+) -> None:
+    skip = [(i, 1) for i in range(5, 12)]  # the medium camera stops after stack 4
+    bag = write_bag(tmp_path / "stop", stacks, times_s=[0.25 * i for i in range(12)], skip=skip)
+    code = replay(bag, tmp_path / "out", "--safety", str(no_self_test))
+    err = capsys.readouterr().err
+    assert code == 1 and "frame_timeout" in err
+    assert summary(tmp_path / "out")["stacks"] == 5
+
+
+def test_replay_regular_bag_has_no_missed_cycles(
+    tmp_path: Path, stacks: list[np.ndarray], no_self_test: Path
+) -> None:
+    # 4 Hz with a few ms of jitter, one dropped stack (0.5 s gap, ridden out as in live)
+    times = [0.25 * i + 0.004 * (i % 3) for i in range(12) if i != 7]
+    bag = write_bag(tmp_path / "ok", stacks[:11], times_s=times)
+    assert replay(bag, tmp_path / "out", "--safety", str(no_self_test)) == 0
+    s = summary(tmp_path / "out")
+    assert s["missed_cycles"] == 1 and s["faults"] == [] and len(s["rows"]) == 12
+
+
+# ------------------------------------------------ findings 2, 4: options checked up front
+
+
+def test_replay_unknown_measure_is_bad_input_before_anything_runs(
+    tmp_path: Path, stacks: list[np.ndarray], capsys: pytest.CaptureFixture
+) -> None:
+    bag = write_rosbags(tmp_path / "in", stacks[:4])
+    assert replay(bag, tmp_path / "out", "--measure", "nope") == 2
+    err = capsys.readouterr().err
+    assert "--measure: unknown focus measure 'nope'" in err and "sad" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("slop", ["-1", "nan", "0"])
+def test_replay_bad_slop_is_bad_input(
+    tmp_path: Path, stacks: list[np.ndarray], slop: str, capsys: pytest.CaptureFixture
+) -> None:
+    bag = write_rosbags(tmp_path / "in", stacks[:4])
+    assert replay(bag, tmp_path / "out", "--slop", slop) == 2
+    assert "--slop" in capsys.readouterr().err and not (tmp_path / "out").exists()
+
+
+def test_replay_slop_is_also_the_monitors_sync_slop(
+    tmp_path: Path, stacks: list[np.ndarray], no_self_test: Path, capsys: pytest.CaptureFixture
+) -> None:
+    bag = write_bag(
+        tmp_path / "jit", stacks, times_s=[0.25 * i for i in range(12)], offsets_s=(0, 0.015, 0.03)
+    )
+    assert replay(bag, tmp_path / "o1", "--slop", "0.01") == 2
+    assert "try a larger --slop" in capsys.readouterr().err
+    assert replay(bag, tmp_path / "o2", "--slop", "0.05", "--safety", str(no_self_test)) == 0
+    assert summary(tmp_path / "o2")["faults"] == []
+
+
+# ------------------------------------------------ finding 3: bad frames and clean-up
+
+
+def test_replay_one_corrupt_frame_is_a_sensor_fault_and_the_summary_is_written(
+    tmp_path: Path, stacks: list[np.ndarray], no_self_test: Path, capsys: pytest.CaptureFixture
+) -> None:
+    bag = write_bag(
+        tmp_path / "bad", stacks, times_s=[0.25 * i for i in range(12)], corrupt=[(6, 1)]
+    )
+    code = replay(bag, tmp_path / "out", "--safety", str(no_self_test))
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "bad frame: /cam/medium/image_raw at" in err and "needs 57600 bytes" in err
+    assert "bad_input: images[1]" in err
+    s = summary(tmp_path / "out")
+    assert s["stacks"] == 12 and len(s["bad_frames"]) == 1 and len(s["rows"]) == 12
+    assert s["rows"][6]["state"] == "fault" and s["rows"][5]["state"] != "fault"
+
+
+def test_replay_bad_input_removes_only_the_output_it_created(
+    tmp_path: Path, stacks: list[np.ndarray], capsys: pytest.CaptureFixture
+) -> None:
+    every = [(i, k) for i in range(4) for k in range(3)]
+    bag = write_bag(
+        tmp_path / "bad", stacks[:4], times_s=[0.25 * i for i in range(4)], corrupt=every
+    )
+    assert replay(bag, tmp_path / "out", "--stamp", "header") == 2
+    err = capsys.readouterr().err
+    assert "none of the 4 stacks" in err and "needs 57600 bytes" in err
+    assert not (tmp_path / "out").exists()
+    # an empty bag (no message on the topics)
+    empty = write_bag(tmp_path / "empty", [], times_s=[])
+    assert replay(empty, tmp_path / "out2") == 2
+    assert "no stack of" in capsys.readouterr().err and not (tmp_path / "out2").exists()
+    # the next run is not refused for a leftover, and something that existed is kept
+    good = write_rosbags(tmp_path / "good", stacks[:4])
+    keep = tmp_path / "keep"
+    keep.mkdir()
+    (keep / "mine.txt").write_text("x")
+    assert replay(good, keep) == 2
+    assert "exists already" in capsys.readouterr().err and (keep / "mine.txt").exists()
+
+
+def test_replay_unsupported_encoding_leaves_no_output(
+    tmp_path: Path, stacks: list[np.ndarray], capsys: pytest.CaptureFixture
+) -> None:
+    bag = write_rosbags(tmp_path / "in", stacks[:3], encoding="yuv422")
+    assert replay(bag, tmp_path / "out") == 2
+    assert "'yuv422' is not supported" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------ finding 9: empty image message
+
+
+def test_empty_image_message_says_empty() -> None:
+    from types import SimpleNamespace
+
+    from focusnav.io.bags import CorruptMessage, decode_image
+
+    msg = SimpleNamespace(
+        encoding="mono8", height=0, width=0, step=0, data=np.zeros(0, np.uint8), is_bigendian=0
+    )
+    with pytest.raises(CorruptMessage, match=r"/cam/a at 5 ns: the image is empty \(height 0"):
+        decode_image(msg, "sensor_msgs/msg/Image", what="/cam/a at 5 ns")
+
+
+# ------------------------------------------------ finding 8: calibration size
+
+
+def test_replay_refuses_a_calibration_of_another_size(
+    tmp_path: Path, stacks: list[np.ndarray], capsys: pytest.CaptureFixture
+) -> None:
+    from focusnav.io import calibrate_floor
+
+    cal = tmp_path / "rig.toml"
+    save_calibration(calibrate_floor(stacks, fit_gain=False, min_stability=0.5), cal)
+    text = cal.read_text().replace("width_px = 320", "width_px = 640")
+    cal.write_text(text)
+    bag = write_rosbags(tmp_path / "in", stacks[:4])
+    assert replay(bag, tmp_path / "out", "--calibration", str(cal)) == 2
+    err = capsys.readouterr().err
+    assert "calibration: made from 640x180 px footage" in err and "is 320x180 px" in err
+    assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------ findings 2, 5: live options
+
+
+@pytest.mark.parametrize(
+    ("option", "value"),
+    [
+        ("--max-steps", "-1"),
+        ("--max-steps", "0"),
+        ("--duration", "-1"),
+        ("--duration", "0"),
+        ("--duration", "nan"),
+        ("--measure", "nope"),
+        ("--slop", "-1"),
+        ("--rate", "nan"),
+    ],
+)
+def test_live_rejects_nonsense_options_before_opening_a_device(
+    option: str, value: str, capsys: pytest.CaptureFixture
+) -> None:
+    # device 99 does not exist: the options must be refused before it is looked for
+    assert main(["live", "--cameras", "98,99", f"{option}={value}"]) == 2
+    err = capsys.readouterr().err
+    assert f"focusnav: error: {option}:" in err and "no camera" not in err
+
+
+# ------------------------------------------------ live: a stalled source
+
+
+class _StallingSource(FrameSource):
+    """Three stacks; the clock jumps ``stall_s`` while the third is awaited."""
+
+    def __init__(self, base: list[np.ndarray], clock: _Clock, stall_s: float) -> None:
+        super().__init__()
+        self.n = 3
+        self.base, self.clock, self.stall_s = base, clock, stall_s
+
+    def __iter__(self) -> Iterator[Stack]:
+        for i, images in enumerate(self.base[:3]):
+            if i == 2:
+                self.clock.t += self.stall_s
+            yield Stack(images=images, stamps=np.zeros(3), index=i)
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.t = 10.0
+
+    def __call__(self) -> float:
+        self.t += 0.001
+        return self.t
+
+    def sleep(self, dt: float) -> None:
+        self.t += dt
+
+
+def test_run_live_judges_a_source_that_stalls(stacks: list[np.ndarray], no_self_test: Path) -> None:
+    clock = _Clock()
+    src = _StallingSource(stacks, clock, stall_s=2.0)
+    pipe = make_pipeline(n_cameras=3, safety=no_self_test)
+    report = run_live(src, pipe, rate=4.0, clock=clock, sleep=clock.sleep)
+    assert any(f.startswith("frame_timeout: no stack for 2.") for f in report.faults)
+    # a source that keeps up never gets such a cycle
+    clock2 = _Clock()
+    pipe2 = make_pipeline(n_cameras=3, safety=no_self_test)
+    ok = run_live(
+        _StallingSource(stacks, clock2, 0.0), pipe2, rate=4.0, clock=clock2, sleep=clock2.sleep
+    )
+    assert ok.faults == [] and ok.steps == 4  # 3 stacks + the end-of-source cycle
+
+
+def test_run_live_rejects_bad_limits(stacks: list[np.ndarray], no_self_test: Path) -> None:
+    from focusnav import InputError
+
+    pipe = make_pipeline(n_cameras=3, safety=no_self_test)
+    with pytest.raises(InputError, match="max_steps"):
+        run_live(_StallingSource(stacks, _Clock(), 0.0), pipe, rate=4.0, max_steps=-1)
+    with pytest.raises(InputError, match="duration_s"):
+        run_live(_StallingSource(stacks, _Clock(), 0.0), pipe, rate=4.0, duration_s=float("nan"))
+
+
+# ------------------------------------------------ finding 6: a device that stops
+
+
+def test_camera_device_that_stops_delivering_is_still_a_failure(
+    tmp_path: Path, stacks: list[np.ndarray], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from _media import write_video
+
+    from focusnav.io import camera
+
+    paths = [str(write_video(tmp_path / f"c{k}.avi", [s[k] for s in stacks[:3]])) for k in range(3)]
+    monkeypatch.setattr(camera, "_is_file", lambda device: False)  # as if /dev/video0
+    with camera.CameraSource(paths, slop=1.0) as src:
+        assert len(list(src)) == 3
+    assert src.ended is None and src.error is not None and "delivered no frame" in src.error
+
+
+# ------------------------------------------------ finding 7: calibrate
+
+
+def _write_pngs(d: Path, clip: Sequence[np.ndarray]) -> str:
+    d.mkdir()
+    for i, s in enumerate(clip):
+        for k, img in enumerate(s):
+            cv2.imwrite(str(d / f"s{i:02d}_c{k}.png"), img)
+    return str(d / "*.png")
+
+
+def test_calibrate_refuses_gains_a_uniform_floor_does_not_determine(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    # identical cameras (same mean brightness), fine texture defocused by different amounts:
+    # block means vary only with texture, which defocus changes; a least-squares gain fit
+    # then shrinks towards 0 (the tester's 1.00/0.93/0.84) - refused, not written
+    rng = np.random.default_rng(0)
+    clip = []
+    for _ in range(5):
+        base = rng.normal(100, 30, (240, 320))
+        imgs = [cv2.GaussianBlur(base, (0, 0), s) if s else base for s in (0.0, 2.0, 4.0)]
+        clip.append(np.stack([np.clip(im, 1, 254) for im in imgs]).astype(np.uint8))
+    glob = _write_pngs(tmp_path / "clip", clip)
+    out = tmp_path / "cal.toml"
+    assert main(["calibrate", glob, "--n", "3", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "gain normalisation: camera 1's block brightness correlates only" in err
+    assert "no gain fit" in err and not out.exists()
+
+
+def test_calibrate_checks_out_and_slop_before_the_work(
+    tmp_path: Path, stacks: list[np.ndarray], capsys: pytest.CaptureFixture
+) -> None:
+    glob = _write_pngs(tmp_path / "clip", stacks[:4])
+    assert main(["calibrate", glob, "--out", str(tmp_path / "no" / "dir" / "c.toml")]) == 2
+    assert "--out" in capsys.readouterr().err
+    d = tmp_path / "adir"
+    d.mkdir()
+    assert main(["calibrate", glob, "--out", str(d), "--force"]) == 2
+    assert "is a directory" in capsys.readouterr().err
+    assert main(["calibrate", glob, "--out", str(tmp_path / "c.toml"), "--slop", "-1"]) == 2
+    assert "--slop" in capsys.readouterr().err
+    assert main(["calibrate", glob, "--out", str(tmp_path / "c.toml"), "--measure", "x"]) == 2
+    assert "--measure" in capsys.readouterr().err and not (tmp_path / "c.toml").exists()
+
+
+def test_calibrate_refuses_two_cameras_whose_floor_reads_far(stacks: list[np.ndarray]) -> None:
+    from focusnav.io import CalibrationRefused, calibrate_floor
+
+    # the far camera is the sharper one everywhere: the whole floor reads far (label 0)
+    far = [np.stack([cv2.GaussianBlur(s[2], (0, 0), 2.0), s[2]]) for s in stacks[:6]]
+    with pytest.raises(CalibrationRefused, match="the floor rows read far"):
+        calibrate_floor(far, fit_gain=False, min_margin=1.0)
