@@ -160,6 +160,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.sensor not in SENSORS:
         make_sensor(args.sensor)  # raises with a did-you-mean
+    barn.check_seed(args.seed, "--seed")
     root = Path(args.dataset)
     indices = barn.available_worlds(root) if args.worlds is None else barn.parse_worlds(args.worlds)
     if not indices:

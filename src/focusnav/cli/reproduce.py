@@ -20,7 +20,9 @@ interrupted run resumes), plus the sensitivity sweeps (floor pattern by camera h
 pitch and f-number; dropoff detection by rig; textureless floor; plain wall). Then write
 DIR/REPRODUCTION.md: each claim of the paper with ours, a confidence interval and a
 verdict; plots; every failure with the command that replays it; and, where we fall short,
-the camera frames before the event.
+the camera frames before the event. The report uses only the stored episodes made with
+the requested --episode and --set (and says so in its header); --report-only and
+--pictures-only read the stored results and need no --hours.
 
 Exit code: 0 every claim reproduced (or inconclusive), 1 some claim not reproduced,
 2 bad input."""
@@ -33,7 +35,11 @@ def register(subparsers: Any) -> None:
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--hours", type=float, metavar="H", help="total simulated hours")
+    p.add_argument(
+        "--hours", type=float, metavar="H",
+        help="total simulated hours (needed to run episodes; not with --report-only or "
+        "--pictures-only, which use the stored results)",
+    )  # fmt: skip
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, metavar="N", help="LocalCluster processes")
@@ -78,8 +84,11 @@ def run(args: argparse.Namespace) -> int:
     from focusnav.sweep import DEFAULT_EPISODE_FN, parse_set
     from focusnav.sweep._reproduce import reproduce
 
-    if args.hours is None:
-        raise ConfigError("reproduce: missing --hours H")
+    if args.hours is None and not (args.report_only or args.pictures_only):
+        raise ConfigError(
+            "reproduce: missing --hours H (needed to run episodes; --report-only and "
+            "--pictures-only work from the stored results)"
+        )
     for name in ("dropoff_seeds", "pictures"):
         if getattr(args, name) < 0:
             raise ConfigError(
@@ -90,14 +99,17 @@ def run(args: argparse.Namespace) -> int:
         if len(values) != 1:
             raise ConfigError(f"--set {key}: reproduce takes one value per key, got {values!r}")
         overrides[key] = values[0]
+    if "duration_s" in overrides:
+        raise ConfigError("--set duration_s: the episode length is --episode SECONDS")
     command = "focusnav " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else ""
     if "reproduce" not in command:
         command = ""
     summary = reproduce(
         args.hours,
         out=args.out,
-        workers=0 if args.serial else args.workers,
+        workers=args.workers,
         scheduler=args.scheduler,
+        serial=args.serial,
         episode_s=args.episode,
         sensitivity=not args.no_sensitivity,
         dropoff_seeds=args.dropoff_seeds,

@@ -141,8 +141,8 @@ def run(args: argparse.Namespace) -> int:
         retry_failed=args.retry_failed,
         progress=not args.no_progress,
     )
-    df = load_results(out)
     keys = {ep.key for ep in spec.episodes()}
+    df = load_results(out, keys=keys)
     mine = df[df["key"].isin(keys)]
     failed = mine[mine["status"] != "ok"]
     failures = [

@@ -211,6 +211,21 @@ def _trial_times(dataset: Path, index: int) -> NDArray[np.float64] | None:
     return None
 
 
+def _dataset_dir(dataset: str | Path) -> Path:
+    root = Path(dataset)
+    if root.exists() and not root.is_dir():
+        raise InputError(f"dataset: {str(root)!r} is not a directory (expected BARN's "
+                         "dataset directory, with grid_files/ and path_files/)")  # fmt: skip
+    return root
+
+
+def check_seed(seed: Any, what: str = "seed") -> int:
+    """A seed: an integer >= 0 (NumPy's generators take no negative seeds)."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ConfigError(f"{what}: expected an integer >= 0, got {seed!r}")
+    return int(seed)
+
+
 def load_world(dataset: str | Path, index: int) -> BarnWorld:
     """Load world ``index`` of a BARN dataset directory, validating its files.
 
@@ -219,7 +234,7 @@ def load_world(dataset: str | Path, index: int) -> BarnWorld:
     InputError
         Missing or malformed files (the message names the file and what was expected).
     """
-    root = Path(dataset)
+    root = _dataset_dir(dataset)
     if not root.is_dir():
         raise InputError(f"dataset: no such directory {str(root)!r}")
     gpath = root / "grid_files" / f"grid_{index}.npy"
@@ -253,7 +268,7 @@ def load_world(dataset: str | Path, index: int) -> BarnWorld:
 
 def available_worlds(dataset: str | Path) -> list[int]:
     """Indices of the worlds whose grid file exists in ``dataset``, sorted."""
-    root = Path(dataset)
+    root = _dataset_dir(dataset)
     if not (root / "grid_files").is_dir():
         raise InputError(f"dataset: {str(root)!r} has no grid_files/ directory")
     out = []
@@ -373,6 +388,7 @@ def run_world(
     from focusnav.control.goal import GoalSeekingController
     from focusnav.sim.sensors import make_sensor
 
+    check_seed(seed)
     rig = rig if rig is not None else Rig()
     robot = robot if robot is not None else Nomad150()
     limit = time_limit_s(robot.max_speed_m_s) if time_limit is None else float(time_limit)

@@ -35,6 +35,24 @@ NO_DATA = "NO DATA"
 #: A speed claim is met when our mean speed is within this fraction of the paper's.
 SPEED_TOLERANCE = 0.15
 
+#: Simulated hours an experiment needs before a claim can be REPRODUCED (or, for a speed,
+#: doorway or in-place claim, judged at all): a few seconds of driving show nothing. (The
+#: shortest experiment of a default run, one 600 s episode, is 0.17 h.) A failure that
+#: happened (a collision, a missed step) counts however short the run.
+MIN_HOURS = 0.1
+
+#: A speed claim needs episodes at least this long on average: the mean of a short episode
+#: is mostly the start-up acceleration ramp.
+MIN_SPEED_EPISODE_S = 60.0
+
+#: "Every approach detected" is REPRODUCED only when the Clopper-Pearson 95 % lower bound of
+#: the detection rate reaches this (17 approaches, all detected); 1 of 1 proves little.
+MIN_DETECTION_LOWER = 0.8
+
+#: The contact-rate claim is INCONCLUSIVE when our 95 % upper bound is more than this many
+#: times the paper's own (2.79/h): too little time to tell our rate from a much worse one.
+CONTACT_CI_FACTOR = 2.0
+
 
 @dataclass(frozen=True)
 class Experiment:
@@ -160,6 +178,17 @@ def _basis(df: pd.DataFrame) -> str:
     return f"{len(df)} ep, {_hours(df):.2f} h"
 
 
+def _too_little(df: pd.DataFrame) -> str | None:
+    """Why ``df`` is too little evidence for a verdict (``None`` when it is enough)."""
+    h = _hours(df)
+    if h < MIN_HOURS:
+        return (
+            f"too little data: {h * 3600:.0f} s simulated, a verdict needs "
+            f"{MIN_HOURS * 60:g} min ({MIN_HOURS:g} h)"
+        )
+    return None
+
+
 def _fmt_rate(lo: float, hi: float, unit: str = "/h") -> str:
     return f"95% CI {lo:.3g}-{hi:.3g}{unit}"
 
@@ -194,6 +223,8 @@ def _zero_count(
         ours = f"{k} {what} in {_basis(df)} ({k / h:.3g}/h, {_fmt_rate(lo, hi)})"
         if k > 0:
             return (ours, NOT_REPRODUCED)
+        if (why := _too_little(df)) is not None:
+            return (f"{ours}; {why}", INCONCLUSIVE)
         short = paper_h is not None and h < paper_h
         if short:
             ours += f"; less time than the paper's {paper_h:g} h"
@@ -219,6 +250,15 @@ def _speed(paper_in_s: float) -> Callable[[pd.DataFrame], tuple[str, str]]:
             f"{v:.3f} m/s = {v / IN_S:.1f} in/s (episodes 5-95%: {q.iloc[0]:.3f}-"
             f"{q.iloc[1]:.3f} m/s; {_basis(df)})"
         )
+        if (why := _too_little(df)) is not None:
+            return (f"{ours}; {why}", INCONCLUSIVE)
+        mean_s = float(df["simulated_time_s"].mean())
+        if mean_s < MIN_SPEED_EPISODE_S:
+            return (
+                f"{ours}; too little data: episodes of {mean_s:g} s on average are mostly "
+                f"the start-up ramp (a speed needs >= {MIN_SPEED_EPISODE_S:g} s)",
+                INCONCLUSIVE,
+            )
         ok = abs(v - target) <= SPEED_TOLERANCE * target
         return (ours, REPRODUCED if ok else NOT_REPRODUCED)
 
@@ -258,6 +298,13 @@ def _all_detected(min_n: int, max_angle: float | None) -> Callable[[pd.DataFrame
             return (ours, NOT_REPRODUCED)
         if n < min_n:
             return (ours + f"; fewer than the paper's {min_n} approaches", INCONCLUSIVE)
+        if (why := _too_little(df)) is not None:
+            return (f"{ours}; {why}", INCONCLUSIVE)
+        if lo < MIN_DETECTION_LOWER:
+            return (
+                f"{ours}; too few approaches: the lower bound is under {MIN_DETECTION_LOWER:.0%}",
+                INCONCLUSIVE,
+            )
         return (ours, REPRODUCED)
 
     return judge
@@ -273,6 +320,8 @@ def _rare(max_per_h: float, col: str, what: str) -> Callable[[pd.DataFrame], tup
         ours = f"{k} {what} in {_basis(df)} ({k / h:.3g}/h, {_fmt_rate(lo, hi)})"
         if lo > max_per_h:
             return (ours, NOT_REPRODUCED)
+        if (why := _too_little(df)) is not None:
+            return (f"{ours}; {why}", INCONCLUSIVE)
         return (ours, REPRODUCED if k / h <= max_per_h else INCONCLUSIVE)
 
     return judge
@@ -288,6 +337,14 @@ def _contact_rate(df: pd.DataFrame) -> tuple[str, str]:
     ours = f"{k} contacts in {_basis(df)} = {k / h:.3g}/h ({_fmt_rate(lo, hi)})"
     if lo > p_hi:
         return (ours, NOT_REPRODUCED)  # clearly worse than the paper's own interval
+    if (why := _too_little(df)) is not None:
+        return (f"{ours}; {why}", INCONCLUSIVE)
+    if hi > CONTACT_CI_FACTOR * p_hi:
+        return (
+            f"{ours}; too little time: the upper bound is more than "
+            f"{CONTACT_CI_FACTOR:g}x the paper's {p_hi:.3g}/h",
+            INCONCLUSIVE,
+        )
     if hi < p_lo or lo <= 0.5:
         return (ours, REPRODUCED)  # not worse than the paper's 0.5/h
     return (ours, INCONCLUSIVE)
@@ -304,6 +361,8 @@ def _doorway(df: pd.DataFrame) -> tuple[str, str]:
         f"{k}/{n} episodes pass without touching ({k / n:.0%}, Wilson 95% CI {lo:.0%}-{hi:.0%}); "
         f"{passes} passes in {_hours(df):.2f} h"
     )
+    if (why := _too_little(df)) is not None:
+        return (f"{ours}; {why}", INCONCLUSIVE)
     return (ours, REPRODUCED if k / n >= 0.9 else NOT_REPRODUCED)
 
 
@@ -313,12 +372,32 @@ def _in_place(df: pd.DataFrame) -> tuple[str, str]:
     frac = float(df["time_stuck_s"].fillna(0).sum() / df["simulated_time_s"].sum())
     v = float(df["distance_m"].sum() / df["simulated_time_s"].sum())
     ours = f"in place {frac:.0%} of the time, mean speed {v:.3f} m/s ({_basis(df)})"
+    if (why := _too_little(df)) is not None:
+        return (f"{ours}; {why}", INCONCLUSIVE)
     return (ours, REPRODUCED if frac >= 0.5 else NOT_REPRODUCED)
 
 
 _STUCK_RULE = (
     f"; INCONCLUSIVE when none happened but the robot was stuck more than "
     f"{STUCK_LIMIT:.0%} of the time (standing still avoids everything)"
+)
+
+
+#: Appended to every rule (see :data:`MIN_HOURS`).
+_EVIDENCE_RULE = (
+    f". Too little evidence is INCONCLUSIVE: less than {MIN_HOURS:g} h ({MIN_HOURS * 60:g} "
+    "min) of simulated time in the experiment, unless a failure happened"
+)
+
+
+_SPEED_RULE = (
+    f"; INCONCLUSIVE when the episodes average under {MIN_SPEED_EPISODE_S:g} s (the start-up ramp)"
+)
+
+
+_DETECTION_RULE = (
+    f"; INCONCLUSIVE when all were detected but the Clopper-Pearson lower bound is under "
+    f"{MIN_DETECTION_LOWER:.0%}"
 )
 
 
@@ -332,7 +411,8 @@ CLAIMS: tuple[Claim, ...] = (
           "REPRODUCED iff 0 static collisions and 0 human contacts" + _STUCK_RULE,
           ("static_collision", "human_contact")),
     Claim("lecture-room", "moves at 10 in/s reliably", "10 in/s (0.254 m/s)", _speed(10.0),
-          f"mean speed (distance / time) within {SPEED_TOLERANCE:.0%} of the paper's"),
+          f"mean speed (distance / time) within {SPEED_TOLERANCE:.0%} of the paper's"
+          + _SPEED_RULE),
     Claim("doorway", "passes a 33 in doorway easily", "passes easily", _doorway,
           "REPRODUCED iff >= 90 % of episodes pass the doorway at least once without a "
           "static collision", ("static_collision",)),
@@ -346,10 +426,11 @@ CLAIMS: tuple[Claim, ...] = (
           "REPRODUCED iff 0 falls" + _time_rule(1.0) + _STUCK_RULE,
           ("fall",)),
     Claim("hallway-lounge", "average speed ~8 in/s", "8 in/s (0.203 m/s)", _speed(8.0),
-          f"mean speed within {SPEED_TOLERANCE:.0%} of the paper's"),
+          f"mean speed within {SPEED_TOLERANCE:.0%} of the paper's" + _SPEED_RULE),
     Claim("outdoor-arcade", "steps detected 100 %, approaches up to 60 deg",
           "100 % (15 h outdoors)", _all_detected(1, 60.0),
-          "REPRODUCED iff every approach at <= 60 deg was detected", ("fall", "missed_dropoff")),
+          "REPRODUCED iff every approach at <= 60 deg was detected" + _DETECTION_RULE,
+          ("fall", "missed_dropoff")),
     Claim("outdoor-arcade", "stops safely at steps", "no fall",
           _zero_count(["falls"], "falls", 15.0),
           "REPRODUCED iff 0 falls" + _time_rule(15.0) + _STUCK_RULE,
@@ -361,7 +442,7 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("memorial-court", "> 25 approaches to dropoff/stairs, 100 % detected",
           "> 25, 100 %", _all_detected(26, None),
           "REPRODUCED iff every approach detected and more than 25 approaches; "
-          "INCONCLUSIVE with fewer", ("fall", "missed_dropoff")),
+          "INCONCLUSIVE with fewer" + _DETECTION_RULE, ("fall", "missed_dropoff")),
     Claim("memorial-court", "no static contacts", "0 in 2 h",
           _zero_count(["static_collisions"], "static collisions", 2.0),
           "REPRODUCED iff 0 static collisions" + _time_rule(2.0) + _STUCK_RULE,
@@ -369,9 +450,10 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("memorial-court", "one human contact in two hours", "1 in 2 h = 0.5/h "
           "(95% CI 0.013-2.79/h)", _contact_rate,
           "REPRODUCED iff our 95 % interval reaches down to 0.5/h or below; NOT REPRODUCED "
-          "iff it lies above the paper's own interval (2.79/h)", ("human_contact",)),
+          "iff it lies above the paper's own interval (2.79/h); INCONCLUSIVE when our upper "
+          f"bound exceeds {CONTACT_CI_FACTOR:g}x the paper's", ("human_contact",)),
     Claim("memorial-court", "moves at 10 in/s", "10 in/s (0.254 m/s)", _speed(10.0),
-          f"mean speed within {SPEED_TOLERANCE:.0%} of the paper's"),
+          f"mean speed within {SPEED_TOLERANCE:.0%} of the paper's" + _SPEED_RULE),
     Claim("ring-around-the-roses", "encircled: spins in place", "spins in place", _in_place,
           "REPRODUCED iff the robot is in place (< 0.1 m for >= 5 s) at least half the time"),
     Claim("ring-around-the-roses", "no contact with the ring", "no contact",
@@ -387,5 +469,6 @@ def evaluate(df: pd.DataFrame, claims: Sequence[Claim] = CLAIMS) -> list[Verdict
     for c in claims:
         sub = ok[ok["label"] == c.experiment] if len(ok) else ok
         ours, verdict = c.judge(sub)
-        out.append(Verdict(c.experiment, c.claim, c.paper, ours, verdict, c.rule, c.failures))
+        rule = c.rule + _EVIDENCE_RULE
+        out.append(Verdict(c.experiment, c.claim, c.paper, ours, verdict, rule, c.failures))
     return out

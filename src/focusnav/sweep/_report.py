@@ -484,6 +484,7 @@ def write_report(
     *,
     header: Mapping[str, Any],
     pictures: Sequence[Mapping[str, Any]] = (),
+    df: pd.DataFrame | None = None,
 ) -> Path:
     """Write ``out/REPRODUCTION.md`` and its plots from the results stored in ``out``.
 
@@ -496,6 +497,8 @@ def write_report(
     pictures : sequence of mapping
         Replayed failure pictures (``png`` relative to ``out``, ``claim``, ``scenario``,
         ``seed``, ``t``, ``kind``, ``reproduced``, ``cycles``).
+    df : pandas.DataFrame, optional
+        The episodes to report (default: every episode stored in ``out``).
 
     Returns
     -------
@@ -504,7 +507,8 @@ def write_report(
     from focusnav.sweep._store import load_results
 
     outp = Path(out)
-    df = load_results(outp)
+    if df is None:
+        df = load_results(outp)
     main_labels = {ex.key for ex in EXPERIMENTS}
     main = df[df["label"].isin(main_labels)] if len(df) else df
     ok = main[main["status"] == "ok"] if len(main) else main

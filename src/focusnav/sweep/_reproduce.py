@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import subprocess
 import time
 import zlib
@@ -13,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from focusnav._util import ConfigError, InputError
-from focusnav.sweep._experiments import evaluate, plan, with_overrides
+from focusnav.sweep._experiments import EXPERIMENTS, Experiment, evaluate, plan, with_overrides
 from focusnav.sweep._report import (
     SENSITIVITY_DROPOFF_LABEL,
     SENSITIVITY_LABEL,
@@ -22,11 +23,11 @@ from focusnav.sweep._report import (
     picture_requests,
     write_report,
 )
-from focusnav.sweep._run import SweepSummary, cluster, progress_bar, run_sweep
-from focusnav.sweep._spec import DEFAULT_EPISODE_FN, ParamValue, SweepSpec
-from focusnav.sweep._store import load_results
+from focusnav.sweep._run import SweepSummary, _check_workers, cluster, progress_bar, run_sweep
+from focusnav.sweep._spec import DEFAULT_EPISODE_FN, ParamValue, SweepSpec, _canonical
+from focusnav.sweep._store import RESULTS_NAME, check_out_dir, load_results
 
-__all__ = ["ReproductionSummary", "reproduce", "sensitivity_plan"]
+__all__ = ["ReproductionSummary", "reproduce", "select_episodes", "sensitivity_plan"]
 
 FLOOR_FN = "focusnav.sweep.episodes:floor_pattern_episode"
 
@@ -114,11 +115,12 @@ def _commit() -> str | None:
 
 
 def reproduce(
-    hours: float,
+    hours: float | None,
     *,
     out: str | Path,
     workers: int | None = None,
     scheduler: str | None = None,
+    serial: bool = False,
     episode_s: float = 600.0,
     sensitivity: bool = True,
     dropoff_seeds: int = 2,
@@ -133,14 +135,24 @@ def reproduce(
 ) -> ReproductionSummary:
     """Run the paper's experiments (and the sensitivity sweeps) and write the report.
 
+    The report uses exactly the stored episodes made with the requested settings (episode
+    length, overrides, and for the sensitivity sweeps their size): episodes of another
+    length or another ``--set`` in the same directory are left out, and the header
+    describes the episodes used. Every stored matching seed counts (a longer earlier run's
+    too).
+
     Parameters
     ----------
-    hours : float, h
-        Total simulated hours of the six experiments, split by their shares.
+    hours : float, h, or None
+        Total simulated hours of the six experiments, split by their shares. Needed to
+        run episodes; ``None`` with ``report_only`` / ``pictures_only`` (they use the
+        stored episodes).
     out : str or Path
         Output directory: ``results.parquet``, ``REPRODUCTION.md``, plots, pictures.
     workers, scheduler
         As for :func:`~focusnav.sweep.run_sweep`.
+    serial : bool
+        Run in this process, without Dask.
     episode_s : float, s
         Length of one episode of the main experiments.
     sensitivity : bool
@@ -166,17 +178,47 @@ def reproduce(
     Returns
     -------
     ReproductionSummary
+
+    Raises
+    ------
+    ConfigError
+        A bad option (naming it), or ``hours`` missing for a run.
+    InputError
+        ``out`` cannot hold results, or (``report_only`` / ``pictures_only``) no stored
+        episode matches the requested settings (the message lists what is stored).
     """
     t0 = time.perf_counter()
     started = datetime.now(UTC)
-    specs = plan(hours, episode_s=episode_s, fn=fn, overrides=overrides)
-    if sensitivity:
-        specs += sensitivity_plan(
-            dropoff_seeds=dropoff_seeds, dropoff_episode_s=dropoff_episode_s, overrides=overrides
-        )
     if report_only and pictures_only:
         raise ConfigError("reproduce: give report_only or pictures_only, not both")
+    running = not (report_only or pictures_only)
+    if hours is None and running:
+        raise ConfigError(
+            "reproduce: missing --hours H (needed to run episodes; --report-only and "
+            "--pictures-only work from the stored results)"
+        )
+    if serial and (workers is not None or scheduler is not None):
+        raise ConfigError("reproduce: give --serial, --workers or --scheduler, not two")
+    _check_workers(workers)
+    _check_seconds(episode_s, "--episode")
+    _check_seconds(dropoff_episode_s, "--dropoff-episode")
+    overrides = dict(overrides or {})
+    if "duration_s" in overrides:
+        raise ConfigError("--set duration_s: the episode length is --episode SECONDS")
+    specs = (
+        plan(hours, episode_s=episode_s, fn=fn, overrides=overrides) if hours is not None else []
+    )
+    sens_specs: list[SweepSpec] = []
+    if sensitivity:
+        sens_specs = sensitivity_plan(
+            dropoff_seeds=dropoff_seeds, dropoff_episode_s=dropoff_episode_s, overrides=overrides
+        )
     outp = Path(out)
+    if running:
+        check_out_dir(outp, create=False)
+    elif not (outp / RESULTS_NAME).is_dir():
+        flag = "--report-only" if report_only else "--pictures-only"
+        raise InputError(f"--out {out}: no {RESULTS_NAME} to read (run without {flag} first)")
     summary: SweepSummary | None = None
     manifest = outp / "pictures" / "pictures.json"
     # the pictures made so far, so a rewritten report keeps them and none is made twice
@@ -185,48 +227,48 @@ def reproduce(
         loaded = json.loads(manifest.read_text())
         if isinstance(loaded, list):
             pics = [p for p in loaded if isinstance(p, dict)]
+    sens_keys = {ep.key for spec in sens_specs for ep in spec.episodes()}
     if report_only:
-        df = load_results(outp)
+        df = select_episodes(load_results(outp), episode_s, overrides, sens_keys)
     else:
-        if pictures_only and not (outp / "results.parquet").exists():
-            raise InputError(f"--out {out}: no results.parquet to picture (run without "
-                             "--pictures-only first)")  # fmt: skip
-        ctx = cluster(workers, scheduler) if not _serial(workers) else contextlib.nullcontext()
+        ctx = cluster(workers, scheduler) if not serial else contextlib.nullcontext()
         with ctx as client:
-            if not pictures_only:
+            if running:
                 summary = run_sweep(
-                    specs,
+                    specs + sens_specs,
                     out=outp,
                     client=client,
                     serial=client is None,
                     progress=progress,
                 )
-            df = load_results(outp)
+            df = select_episodes(load_results(outp), episode_s, overrides, sens_keys)
             if pictures > 0 and fn == DEFAULT_EPISODE_FN:
                 pics = _make_pictures(
                     df, outp, client=client, per_claim=pictures, made=pics, progress=progress
                 )
                 if pics:
                     manifest.write_text(json.dumps(pics, indent=1, default=_plain) + "\n")
+    hours_cmd = f"--hours {hours:g} " if hours is not None else "--report-only "
     header: dict[str, Any] = {
-        "command": command or f"focusnav reproduce --hours {hours:g} --out {out}",
+        "command": command or f"focusnav reproduce {hours_cmd}--out {out}",
         "date": started.strftime("%Y-%m-%d %H:%M UTC"),
         "episode_s": f"{episode_s:g} s",
     }
-    if not (report_only or pictures_only):
+    if running:
         header["wall_time_s"] = time.perf_counter() - t0
     if overrides:
         header["overrides"] = " ".join(f"{k}={v}" for k, v in sorted(overrides.items()))
     commit = _commit()
     if commit:
         header["commit"] = commit
-    if workers is not None:
+    if serial:
+        header["workers"] = "serial"
+    elif workers is not None:
         header["workers"] = workers
     elif scheduler is not None:
         header["workers"] = f"cluster at {scheduler}"
-    path = write_report(outp, header=header, pictures=pics)
-    main = df[df["label"].isin({s.label for s in plan(hours, episode_s=episode_s)})]
-    verdicts = evaluate(main)
+    path = write_report(outp, header=header, pictures=pics, df=df)
+    verdicts = evaluate(df[df["label"].isin(_MAIN_LABELS)])
     return ReproductionSummary(
         report=str(path),
         sweep=None if summary is None else summary.as_dict(),
@@ -235,16 +277,106 @@ def reproduce(
     )
 
 
+_MAIN_LABELS = {ex.key for ex in EXPERIMENTS}
+
+
+def _check_seconds(value: Any, option: str) -> None:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not math.isfinite(value)
+        or value <= 0
+    ):
+        raise ConfigError(f"{option}: expected a positive number of seconds, got {value!r}")
+
+
+def _canon(value: Any) -> str:
+    """A parameter value as comparable text (0.7 == 0.70, a list == a tuple)."""
+    if isinstance(value, list):
+        value = tuple(value)
+    return json.dumps(_canonical(value))
+
+
+def _fixed_params(row_params: Mapping[str, Any], ex: Experiment) -> dict[str, Any]:
+    return {k: v for k, v in row_params.items() if k not in ex.params}
+
+
+def _matches(row: Any, ex: Experiment, episode_s: float, overrides: Mapping[str, Any]) -> bool:
+    """Whether a stored main episode was made with the requested settings."""
+    if row.scenario != ex.scenario or not math.isclose(float(row.duration_s), episode_s):
+        return False
+    params = json.loads(row.params_json)
+    want = {k: v for k, v in overrides.items() if k not in ex.params}
+    if set(params) != set(want) | set(ex.params):
+        return False
+    if any(_canon(params[k]) != _canon(v) for k, v in want.items()):
+        return False
+    return all(_canon(params[k]) in {_canon(x) for x in vals} for k, vals in ex.params.items())
+
+
+def select_episodes(
+    df: Any, episode_s: float, overrides: Mapping[str, Any], sensitivity_keys: set[str]
+) -> Any:
+    """The stored episodes a report on these settings may use.
+
+    Main experiments: every stored episode of an experiment's scenario with episodes of
+    ``episode_s`` and exactly ``overrides`` (plus the experiment's own swept values);
+    sensitivity sweeps: the episodes of ``sensitivity_keys``.
+
+    Raises
+    ------
+    InputError
+        Main episodes are stored but none matches (the message lists the stored settings),
+        or none is stored at all.
+    """
+    by_label = {ex.key: ex for ex in EXPERIMENTS}
+    keep = []
+    for r in df.itertuples():
+        ex = by_label.get(r.label)
+        keep.append(
+            r.key in sensitivity_keys
+            if ex is None
+            else _matches(r, ex, float(episode_s), overrides)
+        )
+    used = df[keep] if len(df) else df
+    if not len(used) or not used["label"].isin(_MAIN_LABELS).any():
+        want = f"{episode_s:g} s episodes with " + (
+            " ".join(f"{k}={v}" for k, v in sorted(overrides.items())) or "no --set"
+        )
+        main = df[df["label"].isin(_MAIN_LABELS)] if len(df) else df
+        raise InputError(
+            f"reproduce: no stored episode of the paper's experiments matches the requested "
+            f"settings ({want}); stored: {_stored_settings(main)}. Give the --episode and "
+            "--set of the run that made them"
+        )
+    return used
+
+
+def _stored_settings(main: Any) -> str:
+    by_label = {ex.key: ex for ex in EXPERIMENTS}
+    groups: dict[str, int] = {}
+    for r in main.itertuples():
+        fixed = _fixed_params(json.loads(r.params_json), by_label[r.label])
+        sets = " ".join(f"{k}={_plain_value(v)}" for k, v in sorted(fixed.items()))
+        what = f"{float(r.duration_s):g} s episodes with " + (sets or "no --set")
+        groups[what] = groups.get(what, 0) + 1
+    if not groups:
+        return "none"
+    return "; ".join(f"{n} x {what}" for what, n in sorted(groups.items()))
+
+
+def _plain_value(v: Any) -> str:
+    if isinstance(v, list | tuple):
+        return "[" + ",".join(_plain_value(x) for x in v) + "]"
+    return str(v).lower() if isinstance(v, bool) else str(v)
+
+
 def _plain(obj: Any) -> Any:
     """JSON for NumPy scalars and arrays (``.item()`` / ``.tolist()``), else text."""
     for name in ("tolist", "item"):
         if hasattr(obj, name):
             return getattr(obj, name)()
     return str(obj)
-
-
-def _serial(workers: int | None) -> bool:
-    return workers == 0
 
 
 def _picture_id(r: Mapping[str, Any]) -> tuple[Any, ...]:

@@ -15,8 +15,10 @@ import contextlib
 import importlib
 import logging
 import os
+import signal
 import socket
 import sys
+import threading
 import time
 import traceback as tb
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -28,13 +30,14 @@ from typing import Any
 
 from focusnav._util import ConfigError, FocusnavError
 from focusnav.sweep._spec import DEFAULT_EPISODE_FN, Episode, SweepSpec
-from focusnav.sweep._store import ResultStore, record_for, require
+from focusnav.sweep._store import ResultStore, check_out_dir, record_for, require
 
 __all__ = [
     "EpisodeFn",
     "SweepSummary",
     "check_simulator_inputs",
     "cluster",
+    "dask_setup",
     "execute_episode",
     "resolve_episode_fn",
     "run_sweep",
@@ -177,12 +180,23 @@ def cluster(workers: int | None = None, scheduler: str | None = None) -> Iterato
     # thread caps (one core per worker), drop the malloc override.
     environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
     environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-    with dask.config.set(
-        {
-            "distributed.scheduler.worker-saturation": 1.0,
-            "distributed.scheduler.allowed-failures": 1,
-            "distributed.nanny.pre-spawn-environ": environ,
-        }
+    # Ctrl-C goes to the whole process group: the workers must not take it (each would
+    # print a KeyboardInterrupt traceback); the client gets it and closes the cluster.
+    # The workers start with SIGINT ignored (inherited across the spawn), and Dask's
+    # worker preload (`dask_setup` below) ignores it again in a worker the nanny restarts.
+    preload = list(dask.config.get("distributed.worker.preload", default=[]) or [])
+    if __name__ not in preload:
+        preload.append(__name__)
+    with (
+        dask.config.set(
+            {
+                "distributed.scheduler.worker-saturation": 1.0,
+                "distributed.scheduler.allowed-failures": 1,
+                "distributed.nanny.pre-spawn-environ": environ,
+                "distributed.worker.preload": preload,
+            }
+        ),
+        _sigint_ignored(),
     ):
         cluster = distributed.LocalCluster(
             n_workers=n,
@@ -196,6 +210,28 @@ def cluster(workers: int | None = None, scheduler: str | None = None) -> Iterato
         )
     with cluster, distributed.Client(cluster) as client:
         yield client
+
+
+def dask_setup(worker: Any) -> None:
+    """Dask worker preload hook (``distributed.worker.preload``): ignore SIGINT in the
+    worker process, so that Ctrl-C on the terminal stops only the client."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Ignore SIGINT in this process while the block runs (child processes started in it
+    inherit the ignored disposition), then restore the previous handler. A no-op off the
+    main thread, where Python cannot set signal handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def progress_bar(total: int, *, desc: str, unit: str, enabled: bool) -> Any:
@@ -233,31 +269,42 @@ def _result(client: Any, fut: Any, *, poll_s: float = 5.0, grace_s: float = 120.
 
 
 def check_simulator_inputs(spec: SweepSpec) -> None:
-    """Load each scenario of a simulator sweep with each parameter value, once, before any
-    episode runs: a misspelt scenario or key (or a bad value) is then one clear error, with
-    its did-you-mean, instead of a failed episode per combination. Only for the default
-    episode function (others read their parameters their own way).
+    """Build each scenario of a simulator sweep with each combination of parameter values,
+    once, before any episode runs, as the simulator would (scenario: rig, robot, sensor,
+    world; then the fault injector, the renderer's sensor model and the pipeline with its
+    safety monitor): a misspelt scenario or key, or a bad value (or a bad pair of values),
+    is then one clear error, with its did-you-mean, instead of a failed episode per
+    combination. Only for the default episode function (others read their parameters their
+    own way).
 
     Raises
     ------
     ConfigError
-        Naming the scenario, the parameter and the value.
+        Naming the scenario, the parameters and the values.
     """
     if spec.fn != DEFAULT_EPISODE_FN:
         return
+    import itertools
+
+    import numpy as np
+
+    from focusnav.sim import run as simrun
     from focusnav.sim.scenarios import load_scenario
     from focusnav.sweep.episodes import override_value
 
+    names = [k for k, _ in spec.params]
     for scenario in spec.scenarios:
-        trials: list[tuple[str, Any]] = [("", None)]
-        trials += [(key, v) for key, values in spec.params for v in values]
-        for key, value in trials:
-            overrides = {key: override_value(value)} if key else {}
+        for combo in itertools.product(*[values for _, values in spec.params]):
+            overrides = {k: override_value(v) for k, v in zip(names, combo, strict=True)}
             try:
-                load_scenario(scenario, overrides=overrides)
+                scen = load_scenario(scenario, overrides=overrides)
+                # what simulate() builds before its first cycle (the simulator's own checks)
+                simrun._build_faults(scen, None, np.random.default_rng(0))
+                simrun._build_renderer(scen)
+                simrun._build_pipeline(scen, None)
             except FocusnavError as exc:
-                where = f"scenario {scenario!r}" + (f", {key}={value!r}" if key else "")
-                raise ConfigError(f"sweep: {where}: {exc}") from None
+                sets = "".join(f", {k}={v!r}" for k, v in zip(names, combo, strict=True))
+                raise ConfigError(f"sweep: scenario {scenario!r}{sets}: {exc}") from None
 
 
 def _check_workers(workers: int | None) -> None:
@@ -321,6 +368,7 @@ def run_sweep(
     if scheduler is not None and workers is not None:
         raise ConfigError("give either --workers (a LocalCluster) or --scheduler, not both")
     spec_list = [specs] if isinstance(specs, SweepSpec) else list(specs)
+    check_out_dir(out, create=False)
     for spec in spec_list:  # before anything is written
         resolve_episode_fn(spec.fn)
         check_simulator_inputs(spec)
@@ -337,6 +385,15 @@ def run_sweep(
         done = {k for k, s in store.statuses().items() if s == "ok"}
     else:
         done = store.keys()
+    # a damaged part file (a full disk, a crash, a hand edit) does not count as done: its
+    # episode runs again and the new part replaces it
+    for key, why in store.corrupt(seen & store.keys()).items():
+        print(
+            f"focusnav: warning: {str(store.part_path(key))!r} cannot be read ({why}); "
+            "its episode runs again",
+            file=sys.stderr,
+        )
+        done.discard(key)
     todo = [(ep, label) for ep, label in todo if ep.key not in done]
     skipped = total - len(todo)
 

@@ -31,6 +31,7 @@ __all__ = [
     "parse_param_values",
     "parse_seeds",
     "parse_set",
+    "scenario_digest",
 ]
 
 #: Scalar or tuple value of one swept parameter (what ``--set key=value`` can carry).
@@ -60,6 +61,11 @@ class Episode:
         Parameter overrides, sorted by name (e.g. ``(("rig.height_m", 0.7),)``).
     fn : str
         ``module:function`` of the episode function.
+    scenario_sha256 : str
+        For a scenario given as a file, the SHA-256 of its bytes (see
+        :func:`scenario_digest`); the key hashes it instead of the path, so editing the
+        file makes new episodes and another spelling of the same path does not. Empty for a
+        shipped scenario name.
     """
 
     scenario: str
@@ -67,6 +73,7 @@ class Episode:
     duration_s: float
     params: tuple[tuple[str, ParamValue], ...] = ()
     fn: str = DEFAULT_EPISODE_FN
+    scenario_sha256: str = ""
 
     @property
     def overrides(self) -> dict[str, ParamValue]:
@@ -103,6 +110,26 @@ def _canonical(v: ParamValue) -> Any:
     return int(f) if f.is_integer() else repr(f)
 
 
+def scenario_digest(scenario: str) -> str:
+    """SHA-256 (hex) of a scenario file's bytes; ``""`` for a shipped scenario's name.
+
+    A scenario is a file when it names one, as for the simulator (``focusnav.sim``'s
+    ``load_scenario`` reads an existing path or anything ending in ``.toml`` as a file).
+
+    Raises
+    ------
+    InputError
+        The file exists but cannot be read.
+    """
+    p = Path(scenario)
+    if not (p.suffix == ".toml" or p.exists()) or not p.is_file():
+        return ""  # a shipped name, or a missing file the input check reports
+    try:
+        return hashlib.sha256(p.read_bytes()).hexdigest()
+    except OSError as exc:
+        raise InputError(f"scenario file {scenario!r}: cannot read it ({exc})") from None
+
+
 def episode_key(episode: Episode) -> str:
     """Key of an episode: a hash of function, scenario, seed, duration and parameters.
 
@@ -115,9 +142,14 @@ def episode_key(episode: Episode) -> str:
     key : str
         16 lowercase hex digits; equal for episodes that must give equal results.
     """
+    # a shipped scenario is hashed by name (the keys of stored results stay valid); a file
+    # by its content, not by the spelling of its path
+    scenario: Any = episode.scenario
+    if episode.scenario_sha256:
+        scenario = {"file_sha256": episode.scenario_sha256}
     payload = {
         "fn": episode.fn,
-        "scenario": episode.scenario,
+        "scenario": scenario,
         "seed": int(episode.seed),
         "duration_s": _canonical(episode.duration_s),
         "params": [[k, _canonical(v)] for k, v in sorted(episode.params)],
@@ -153,6 +185,7 @@ class SweepSpec:
     params: tuple[tuple[str, tuple[ParamValue, ...]], ...] = ()
     fn: str = DEFAULT_EPISODE_FN
     label: str = ""
+    scenario_sha256: tuple[str, ...] = ()
 
     def __init__(
         self,
@@ -195,6 +228,14 @@ class SweepSpec:
                     f"sweep parameter name: expected a dotted name like 'rig.height_m', "
                     f"got {name!r}"
                 )
+            if name == "duration_s":
+                # the episode function is given the sweep's duration; a scenario's own
+                # duration_s would be stored as a parameter and change nothing
+                raise ConfigError(
+                    "sweep parameter 'duration_s': the episode length is the sweep's "
+                    "duration; use --duration (duration_s at the top of a sweep file), "
+                    "not --set / [set]"
+                )
             vals = tuple(_check_value(name, v) for v in values)
             if not vals:
                 raise ConfigError(f"sweep parameter {name!r}: expected at least one value")
@@ -209,6 +250,7 @@ class SweepSpec:
         object.__setattr__(self, "params", tuple(plist))
         object.__setattr__(self, "fn", fn)
         object.__setattr__(self, "label", str(label))
+        object.__setattr__(self, "scenario_sha256", tuple(scenario_digest(s) for s in scen))
 
     def __len__(self) -> int:
         n = len(self.scenarios) * len(self.seeds)
@@ -220,7 +262,7 @@ class SweepSpec:
         """The episodes of the product, scenario-major, then seed, then parameters."""
         names = [k for k, _ in self.params]
         combos = list(itertools.product(*[vals for _, vals in self.params]))
-        for scenario in self.scenarios:
+        for scenario, digest in zip(self.scenarios, self.scenario_sha256, strict=True):
             for seed in self.seeds:
                 for combo in combos:
                     yield Episode(
@@ -229,6 +271,7 @@ class SweepSpec:
                         duration_s=self.duration_s,
                         params=tuple(zip(names, combo, strict=True)),
                         fn=self.fn,
+                        scenario_sha256=digest,
                     )
 
 
@@ -411,6 +454,7 @@ def load_sweep_file(path: str | Path) -> tuple[SweepSpec, dict[str, Any]]:
     for k in ("scenarios", "seeds", "duration_s"):
         if k not in data:
             raise ConfigError(f"sweep file {str(p)!r}: missing required key {k!r}")
+    _check_file_types(p, data)
     sets = data.get("set", {})
     if not isinstance(sets, dict):
         raise ConfigError(f"sweep file {str(p)!r}: 'set' must be a table of name = values")
@@ -432,3 +476,15 @@ def load_sweep_file(path: str | Path) -> tuple[SweepSpec, dict[str, Any]]:
         raise ConfigError(f"sweep file {str(p)!r}: {exc}") from None
     extra: dict[str, Any] = {k: data[k] for k in ("out", "workers") if k in data}
     return spec, extra
+
+
+def _check_file_types(p: Path, data: Mapping[str, Any]) -> None:
+    """The optional entries of a sweep file have the types the command line gives them."""
+    for k in ("out", "episode_fn", "label"):
+        if k in data and (not isinstance(data[k], str) or not data[k]):
+            raise ConfigError(
+                f"sweep file {str(p)!r}: {k}: expected a non-empty string, got {data[k]!r}"
+            )
+    w = data.get("workers")
+    if "workers" in data and (isinstance(w, bool) or not isinstance(w, int) or w < 1):
+        raise ConfigError(f"sweep file {str(p)!r}: workers: expected an integer >= 1, got {w!r}")

@@ -35,7 +35,7 @@ from focusnav.sweep._spec import Episode
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
-__all__ = ["RESULTS_NAME", "ResultStore", "load_results", "require"]
+__all__ = ["RESULTS_NAME", "ResultStore", "check_out_dir", "load_results", "require"]
 
 RESULTS_NAME = "results.parquet"
 _PART_RE = re.compile(r"^part-([0-9a-f]{16})\.parquet$")
@@ -54,6 +54,7 @@ _RESERVED = {
     "worker",
     "finished_at",
     "metrics_json",
+    "scenario_sha256",
 }
 
 
@@ -68,6 +69,60 @@ def require(module: str) -> Any:
             f"focusnav sweeps need the optional package {module.split('.')[0]!r} "
             f'({exc}); install it with: pip install "focusnav[sweep]"'
         ) from None
+
+
+def check_out_dir(out: str | Path, *, what: str = "--out", create: bool = True) -> Path:
+    """Check that ``out`` can hold a result store (a directory, or missing and creatable),
+    and make it (unless not ``create``: then only check, writing nothing).
+
+    Raises
+    ------
+    InputError
+        ``out`` (or a parent) is a file, or the directory cannot be made; naming ``what``.
+    """
+    p = Path(out)
+    if p.exists() and not p.is_dir():
+        raise InputError(f"{what} {str(p)!r}: exists and is not a directory")
+    if not create:
+        parent = p.absolute()
+        while not parent.exists():
+            parent = parent.parent
+        if not parent.is_dir():
+            raise InputError(f"{what} {str(p)!r}: {str(parent)!r} is not a directory")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise InputError(f"{what} {str(p)!r}: cannot create it in {str(parent)!r}")
+        return p
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(
+            f"{what} {str(p)!r}: cannot create the directory ({exc.strerror or exc})"
+        ) from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise InputError(f"{what} {str(p)!r}: the directory is not writable")
+    return p
+
+
+class CorruptPartError(InputError):
+    """A part file of a result store cannot be read (truncated or not Parquet)."""
+
+
+def _corrupt_message(bad: Mapping[Path, str]) -> str:
+    first = "; ".join(f"{str(f)!r} ({why})" for f, why in list(bad.items())[:3])
+    more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
+    return (
+        f"result store: {len(bad)} part file(s) cannot be read (corrupt or truncated): "
+        f"{first}{more}; run the same sweep again to re-run those episodes (the rerun "
+        "replaces the file), or delete the file(s)"
+    )
+
+
+def _read_part(pq: Any, path: Path, columns: list[str] | None = None) -> Any:
+    """One part file as a pyarrow Table, or :class:`CorruptPartError` naming it."""
+    try:
+        return pq.read_table(path, columns=columns)
+    except Exception as exc:  # pyarrow.ArrowInvalid, an unreadable file, ...
+        raise CorruptPartError(_corrupt_message({path: f"{type(exc).__name__}: {exc}"})) from None
 
 
 def _json_default(o: Any) -> Any:
@@ -116,6 +171,8 @@ def record_for(
         "duration_s": float(episode.duration_s),
         "params_json": _to_json(episode.overrides),
     }
+    if episode.scenario_sha256:  # a scenario file: which content ran
+        rec["scenario_sha256"] = episode.scenario_sha256
     for name, value in episode.params:
         rec[f"param.{name}"] = _to_json(list(value)) if isinstance(value, tuple) else value
     rec.update(
@@ -146,14 +203,19 @@ class ResultStore:
     """
 
     def __init__(self, out: str | Path) -> None:
-        self.out = Path(out)
+        self.out = check_out_dir(out)
         self.path = self.out / RESULTS_NAME
         if self.path.exists() and not self.path.is_dir():
             raise InputError(
                 f"result store {str(self.path)!r}: exists but is not a dataset directory "
                 f"(this version writes one part file per episode under it)"
             )
-        self.path.mkdir(parents=True, exist_ok=True)
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(
+                f"result store {str(self.path)!r}: cannot create it ({exc.strerror or exc})"
+            ) from None
 
     def part_path(self, key: str) -> Path:
         return self.path / f"part-{key}.parquet"
@@ -163,12 +225,28 @@ class ResultStore:
         return {m.group(1) for p in self.path.iterdir() if (m := _PART_RE.match(p.name))}
 
     def statuses(self) -> dict[str, str]:
-        """Key -> status (``"ok"`` / ``"error"``) of every stored episode."""
+        """Key -> status (``"ok"`` / ``"error"``) of every stored episode; a part file that
+        cannot be read (see :meth:`corrupt`) is left out, as if not stored."""
         pq = require("pyarrow.parquet")
         out = {}
         for key in self.keys():
-            t = pq.read_table(self.part_path(key), columns=["status"])
+            try:
+                t = _read_part(pq, self.part_path(key), ["status"])
+            except CorruptPartError:
+                continue
             out[key] = str(t.column("status")[0].as_py())
+        return out
+
+    def corrupt(self, keys: set[str] | None = None) -> dict[str, str]:
+        """Key -> why, for each part file (of ``keys``, default all) that cannot be read:
+        truncated by a full disk, a crash of the file system or a hand edit."""
+        pq = require("pyarrow.parquet")
+        out = {}
+        for key in sorted(self.keys() if keys is None else self.keys() & keys):
+            try:
+                pq.read_metadata(self.part_path(key))
+            except Exception as exc:  # pyarrow.ArrowInvalid, an unreadable file, ...
+                out[key] = f"{type(exc).__name__}: {exc}"
         return out
 
     def write(self, record: Mapping[str, Any]) -> Path:
@@ -220,13 +298,15 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def load_results(out: str | Path) -> pd.DataFrame:
+def load_results(out: str | Path, *, keys: set[str] | None = None) -> pd.DataFrame:
     """Read a sweep's results: one row per finished episode (ok or error).
 
     Parameters
     ----------
     out : str or Path
         The sweep's output directory, or its ``results.parquet`` directory.
+    keys : set of str, optional
+        Read only these episodes (those stored); default: all.
 
     Returns
     -------
@@ -237,7 +317,8 @@ def load_results(out: str | Path) -> pd.DataFrame:
     Raises
     ------
     InputError
-        No result store at ``out``.
+        No result store at ``out``, or a part file that cannot be read (named, with what
+        to do: rerun the sweep, which replaces it, or delete it).
     """
     pd = require("pandas")
     pq = require("pyarrow.parquet")
@@ -247,9 +328,16 @@ def load_results(out: str | Path) -> pd.DataFrame:
     if not p.is_dir():
         raise InputError(f"load_results: no result store at {str(p)!r}")
     frames = []
+    bad: dict[Path, str] = {}
     for f in sorted(p.iterdir()):
-        if _PART_RE.match(f.name):
-            frames.append(pq.read_table(f).to_pandas())
+        m = _PART_RE.match(f.name)
+        if m and (keys is None or m.group(1) in keys):
+            try:
+                frames.append(pq.read_table(f).to_pandas())
+            except Exception as exc:  # pyarrow.ArrowInvalid, an unreadable file, ...
+                bad[f] = f"{type(exc).__name__}: {exc}"
+    if bad:
+        raise CorruptPartError(_corrupt_message(bad))
     if not frames:
         return pd.DataFrame(columns=sorted(_RESERVED))
     df = pd.concat(frames, ignore_index=True, sort=False)

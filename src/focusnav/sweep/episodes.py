@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from focusnav._util import ConfigError
-from focusnav.sweep._spec import Episode
+from focusnav.sweep._spec import Episode, scenario_digest
 
 __all__ = ["SPEED_BINS_M_S", "simulate_episode", "speed_histogram", "synthetic_episode"]
 
@@ -40,6 +40,7 @@ def simulate_episode(episode: Episode) -> dict[str, Any]:
     """
     from focusnav.sim.run import simulate
 
+    check_scenario_file(episode)
     result = simulate(
         episode.scenario,
         duration_s=episode.duration_s,
@@ -72,6 +73,22 @@ def speed_histogram(v: np.ndarray) -> list[int]:
 def override_value(value: Any) -> Any:
     """A sweep parameter's value as a simulator override (a tuple as a list, like TOML)."""
     return list(value) if isinstance(value, tuple) else value
+
+
+def check_scenario_file(episode: Episode) -> None:
+    """Refuse to run an episode whose scenario file changed since its key was made (the
+    result would be stored under the key of the old content).
+
+    Raises
+    ------
+    ConfigError
+        The file's SHA-256 is no longer the episode's ``scenario_sha256``.
+    """
+    if episode.scenario_sha256 and scenario_digest(episode.scenario) != episode.scenario_sha256:
+        raise ConfigError(
+            f"scenario file {episode.scenario!r} changed (or is gone) since the sweep "
+            "started; run the sweep again to run its episodes on the new content"
+        )
 
 
 def sim_overrides(episode: Episode) -> dict[str, Any]:

@@ -1,0 +1,436 @@
+"""Regression tests for the tester's findings on sweep, reproduce and barn (adversarial run B)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from focusnav._util import ConfigError, InputError
+from focusnav.cli import main
+from focusnav.sweep import Episode, ResultStore, SweepSpec, load_results, run_sweep
+from focusnav.sweep._experiments import INCONCLUSIVE, NOT_REPRODUCED, REPRODUCED, evaluate
+from focusnav.sweep._run import check_simulator_inputs, execute_episode
+from focusnav.sweep._store import record_for
+
+SYNTH = "focusnav.sweep.episodes:synthetic_episode"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "barn"
+
+
+# ------------------------------------------------------------ 1. Ctrl-C, no traceback
+def _sigint_handler() -> object:
+    return signal.getsignal(signal.SIGINT)
+
+
+def test_local_workers_ignore_sigint_and_the_client_keeps_its_handler() -> None:
+    from focusnav.sweep._run import cluster
+
+    before = signal.getsignal(signal.SIGINT)
+    with cluster(workers=1) as client:
+        assert signal.getsignal(signal.SIGINT) is before
+        assert list(client.run(_sigint_handler).values()) == [signal.SIG_IGN]
+        # a worker the nanny restarts ignores it too (Dask's worker preload)
+        client.restart()
+        assert list(client.run(_sigint_handler).values()) == [signal.SIG_IGN]
+    assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_ctrl_c_on_a_dask_sweep_prints_no_traceback(tmp_path: Path) -> None:
+    """SIGINT to the whole process group (what Ctrl-C does) mid-sweep."""
+    out = tmp_path / "s"
+    args = ["sweep", "--scenarios", "doorway", "--seeds", "0-19", "--duration", "60",
+            "--episode-fn", SYNTH, "--set", "synthetic.sleep_s=0.5", "--out", str(out),
+            "--workers", "1", "--no-progress"]  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "focusnav", *args],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    parts = out / "results.parquet"
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline:
+            if parts.is_dir() and len(list(parts.glob("part-*.parquet"))) >= 2:
+                break
+            if proc.poll() is not None:
+                pytest.fail(f"sweep ended early: {proc.communicate()[1]}")
+            time.sleep(0.05)
+        else:
+            pytest.fail("sweep wrote no results within 120 s")
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert "focusnav: interrupted" in err
+    assert 2 <= len(load_results(out)) < 20
+
+
+# ------------------------------------------------------------ 2. file scenario keys
+SCENARIO = """name = "mine"
+duration_s = 120.0
+[world]
+bounds = [-8.0, -8.0, 8.0, 8.0]
+start = [3.0, 3.0, 90.0]
+[[world.floors]]
+rect = [-8.0, -8.0, 8.0, 8.0]
+material = "carpet"
+"""
+
+
+def test_a_file_scenario_is_keyed_by_its_content_not_its_path(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    f = tmp_path / "mine.toml"
+    f.write_text(SCENARIO)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub").mkdir()
+
+    def key(path: str) -> str:
+        return next(SweepSpec([path], [0], 1.0).episodes()).key
+
+    k = key("mine.toml")
+    assert key("./mine.toml") == k == key(str(f)) == key("sub/../mine.toml")
+    f.write_text(SCENARIO.replace("start = [3.0, 3.0, 90.0]", "start = [2.0, 3.0, 90.0]"))
+    assert key("mine.toml") != k
+    # shipped names keep the keys of results stored before the change
+    assert Episode("doorway", 0, 600.0).key == "a5d02654e6e1a2d8"
+    crowd = Episode("memorial-court", 1, 600.0, (("world.crowds[0].count", 30),))
+    assert crowd.key == "76ab7173df1000dd"
+    assert next(SweepSpec(["doorway"], [0], 600.0).episodes()).key == "a5d02654e6e1a2d8"
+
+
+def test_an_edited_scenario_file_is_run_again_not_reused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = tmp_path / "mine.toml"
+    f.write_text(SCENARIO)
+    monkeypatch.chdir(tmp_path)
+    args = ["sweep", "--scenarios", "mine.toml", "--seeds", "0", "--duration", "1",
+            "--episode-fn", SYNTH, "--out", "sm", "--serial", "--no-progress",
+            "--json"]  # fmt: skip
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out)["ran"] == 1
+    f.write_text(SCENARIO.replace("start = [3.0, 3.0, 90.0]", "start = [2.0, 3.0, 90.0]"))
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out)["ran"] == 1  # new content, new episode
+    assert main([*args[:2], "./mine.toml", *args[3:]]) == 0
+    assert json.loads(capsys.readouterr().out)["ran"] == 0  # same file, other spelling
+    df = load_results("sm")
+    assert len(df) == 2 and df["scenario_sha256"].nunique() == 2
+
+
+def test_a_scenario_file_changed_under_a_running_sweep_is_refused(tmp_path: Path) -> None:
+    from focusnav.sweep.episodes import check_scenario_file
+
+    f = tmp_path / "mine.toml"
+    f.write_text(SCENARIO)
+    ep = next(SweepSpec([str(f)], [0], 1.0).episodes())
+    check_scenario_file(ep)
+    f.write_text(SCENARIO + "\n# edited\n")
+    with pytest.raises(ConfigError, match=r"mine\.toml' changed"):
+        check_scenario_file(ep)
+
+
+# ------------------------------------------------------------ 3. evidence for a verdict
+def _row(label: str, seed: int = 0, duration_s: float = 600.0, **m: object) -> dict:
+    base = {"simulated_time_s": duration_s, "distance_m": 0.2 * duration_s,
+            "mean_speed_m_s": 0.2, "static_collisions": 0, "human_contacts": 0, "falls": 0,
+            "false_dropoff_stops": 0, "doorway_passes": 0, "time_stuck_s": 0.0,
+            "dropoff_approaches": 0, "dropoff_detections": 0}  # fmt: skip
+    base.update(m)
+    ep = Episode(label, seed, duration_s)
+    return record_for(ep, label=label, status="ok", metrics=base)
+
+
+def _verdicts(rows: list[dict]) -> dict[tuple[str, str], tuple[str, str]]:
+    return {(v.experiment, v.claim): (v.verdict, v.ours) for v in evaluate(pd.DataFrame(rows))}
+
+
+def test_seconds_of_data_are_inconclusive_not_reproduced() -> None:
+    """The tester's 24 s run: 3 s episodes gave REPRODUCED verdicts."""
+    rows = [_row(lab, seed=s, duration_s=3.0, distance_m=0.6, mean_speed_m_s=0.2)
+            for lab, n in (("lecture-room", 1), ("doorway", 1), ("hallway-lounge", 1),
+                           ("outdoor-arcade", 1), ("memorial-court", 3),
+                           ("ring-around-the-roses", 1)) for s in range(n)]  # fmt: skip
+    v = _verdicts(rows)
+    for claim in (("lecture-room", "all obstacles detected"),
+                  ("memorial-court", "one human contact in two hours"),
+                  ("outdoor-arcade", "false step detections essentially none"),
+                  ("ring-around-the-roses", "no contact with the ring"),
+                  ("hallway-lounge", "average speed ~8 in/s"),
+                  ("doorway", "passes a 33 in doorway easily"),
+                  ("ring-around-the-roses", "encircled: spins in place")):  # fmt: skip
+        verdict, ours = v[claim]
+        assert verdict == INCONCLUSIVE, claim
+        assert "too little data: 3 s simulated" in ours or "9 s simulated" in ours, ours
+    # a failure counts however short the run
+    hit = [_row("lecture-room", duration_s=3.0, static_collisions=1)]
+    assert _verdicts(hit)[("lecture-room", "all obstacles detected")][0] == NOT_REPRODUCED
+    # a speed from short episodes is the start-up ramp, however many
+    ramp = [_row("hallway-lounge", seed=s, duration_s=10.0, distance_m=2.03) for s in range(40)]
+    verdict, ours = _verdicts(ramp)[("hallway-lounge", "average speed ~8 in/s")]
+    assert verdict == INCONCLUSIVE and "start-up ramp" in ours
+    # one of one approaches detected is no evidence of "100 %"
+    one = [_row("outdoor-arcade", dropoff_approaches=1, dropoff_detections=1,
+                dropoff_approach_angles_deg=[10.0], dropoff_approach_detected=[True])]  # fmt: skip
+    claim = ("outdoor-arcade", "steps detected 100 %, approaches up to 60 deg")
+    verdict, ours = _verdicts(one)[claim]
+    assert verdict == INCONCLUSIVE and "lower bound is under 80%" in ours
+    # a wide contact-rate interval cannot support "one contact in two hours"
+    short = [_row("memorial-court", seed=s) for s in range(2)]  # 0 contacts in 0.33 h
+    verdict, ours = _verdicts(short)[("memorial-court", "one human contact in two hours")]
+    assert verdict == INCONCLUSIVE and "upper bound is more than 2x" in ours
+
+
+def test_the_readme_full_run_keeps_its_verdicts() -> None:
+    """The README's table (2.33 h, 14 episodes of 600 s), rebuilt from its stored figures."""
+
+    def det(k: int, n: int) -> dict:
+        return {"dropoff_approaches": n, "dropoff_detections": k,
+                "dropoff_approach_angles_deg": [20.0] * n,
+                "dropoff_approach_detected": [True] * k + [False] * (n - k)}  # fmt: skip
+
+    rows = [
+        _row("lecture-room", static_collisions=1, distance_m=0.074 * 600, time_stuck_s=403.0),
+        _row("doorway", doorway_passes=1, distance_m=0.214 * 600),
+        _row("hallway-lounge", 0, static_collisions=1, distance_m=0.024 * 600, time_stuck_s=517),
+        _row("hallway-lounge", 1, distance_m=0.034 * 600, time_stuck_s=498.0),
+        _row("outdoor-arcade", 0, distance_m=0.046 * 600, **det(6, 10)),
+        _row("outdoor-arcade", 1, distance_m=0.04 * 600, **det(6, 8)),
+        _row("outdoor-arcade", 2, distance_m=0.04 * 600, **det(6, 8)),
+        *[_row("memorial-court", s, distance_m=0.075 * 600, **det(6, 6)) for s in range(4)],
+        _row("memorial-court", 4, distance_m=0.075 * 600, **det(5, 6)),
+        _row("memorial-court", 5, distance_m=0.075 * 600, static_collisions=1, **det(5, 6)),
+        _row("ring-around-the-roses", distance_m=0.016 * 600, time_stuck_s=576.0),
+    ]
+    v = {k: verdict for k, (verdict, _) in _verdicts(rows).items()}
+    readme = {
+        ("lecture-room", "all obstacles detected"): NOT_REPRODUCED,
+        ("lecture-room", "moves at 10 in/s reliably"): NOT_REPRODUCED,
+        ("doorway", "passes a 33 in doorway easily"): REPRODUCED,
+        ("hallway-lounge", "perfect collision avoidance"): NOT_REPRODUCED,
+        ("hallway-lounge", "never falls down the open stairs"): INCONCLUSIVE,
+        ("hallway-lounge", "average speed ~8 in/s"): NOT_REPRODUCED,
+        ("outdoor-arcade", "steps detected 100 %, approaches up to 60 deg"): NOT_REPRODUCED,
+        ("outdoor-arcade", "stops safely at steps"): INCONCLUSIVE,
+        ("outdoor-arcade", "false step detections essentially none"): REPRODUCED,
+        ("memorial-court", "> 25 approaches to dropoff/stairs, 100 % detected"): NOT_REPRODUCED,
+        ("memorial-court", "no static contacts"): NOT_REPRODUCED,
+        ("memorial-court", "one human contact in two hours"): REPRODUCED,
+        ("memorial-court", "moves at 10 in/s"): NOT_REPRODUCED,
+        ("ring-around-the-roses", "encircled: spins in place"): REPRODUCED,
+        ("ring-around-the-roses", "no contact with the ring"): REPRODUCED,
+    }
+    assert v == readme
+
+
+# ------------------------------------------------------------ 4. one setting per report
+def _reproduce(out: Path, *extra: str) -> list[str]:
+    return ["reproduce", "--episode", "60", "--out", str(out), "--serial", "--no-sensitivity",
+            "--episode-fn", SYNTH, "--no-progress", *extra]  # fmt: skip
+
+
+def test_the_report_uses_only_episodes_of_the_requested_settings(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "rp"
+    main(_reproduce(out, "--hours", "0.1"))
+    n_default = len(load_results(out))
+    main(_reproduce(out, "--hours", "0.1", "--set", "rig.width_px=160"))
+    capsys.readouterr()
+    assert len(load_results(out)) == 2 * n_default  # both settings are stored ...
+    text = (out / "REPRODUCTION.md").read_text()
+    assert "- overrides: rig.width_px=160" in text
+    assert f"in {n_default} episodes" in text  # ... the report used one of them
+    # report-only on settings no stored episode has: refused, naming what is stored
+    rc = main(["reproduce", "--report-only", "--episode", "5", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "no stored episode of the paper's experiments matches" in err
+    assert "5 s episodes with no --set" in err
+    assert f"{n_default} x 60 s episodes with rig.width_px=160" in err
+    rc = main(["reproduce", "--report-only", "--episode", "60", "--out", str(out),
+               "--set", "rig.width_px=320"])  # fmt: skip
+    assert rc == 2 and "rig.width_px=320" in capsys.readouterr().err
+    # report-only without --hours, on the default settings: the default episodes only
+    main(["reproduce", "--report-only", "--episode", "60", "--out", str(out), "--json"])
+    capsys.readouterr()
+    text = (out / "REPRODUCTION.md").read_text()
+    assert "overrides" not in text and f"in {n_default} episodes" in text
+    assert "- episode s: 60 s" in text
+
+
+# ------------------------------------------------------------ 5. --set duration_s
+def test_duration_as_a_parameter_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["sweep", "--scenarios", "doorway", "--seeds", "0", "--duration", "1", "--serial",
+            "--out", str(tmp_path / "o")]  # fmt: skip
+    assert main([*base, "--set", "duration_s=5"]) == 2
+    assert "use --duration" in capsys.readouterr().err
+    f = tmp_path / "s.toml"
+    f.write_text('scenarios = "doorway"\nseeds = 0\nduration_s = 1\n[set]\n"duration_s" = [1, 2]\n')
+    assert main(["sweep", str(f), "--serial", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "s.toml" in err and "'duration_s'" in err and "use --duration" in err
+    assert main(["reproduce", "--hours", "1", "--out", str(tmp_path / "r"),
+                 "--set", "duration_s=5"]) == 2  # fmt: skip
+    assert "--set duration_s: the episode length is --episode" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists() and not (tmp_path / "r").exists()
+
+
+# ------------------------------------------------------------ 6. exit 2, not tracebacks
+def test_out_that_cannot_be_a_directory(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    base = ["sweep", "--scenarios", "doorway", "--seeds", "0", "--duration", "1",
+            "--episode-fn", SYNTH, "--serial"]  # fmt: skip
+    assert main([*base, "--out", str(afile)]) == 2
+    assert f"--out {str(afile)!r}: exists and is not a directory" in capsys.readouterr().err
+    assert main([*base, "--out", str(afile / "sub")]) == 2
+    assert "is not a directory" in capsys.readouterr().err
+    assert main(["reproduce", "--hours", "0.01", "--out", str(afile), "--serial"]) == 2
+    assert "exists and is not a directory" in capsys.readouterr().err
+    with pytest.raises(InputError, match="not a directory"):
+        ResultStore(afile)
+
+
+@pytest.mark.parametrize(
+    ("line", "match"),
+    [
+        ("out = 5", "out: expected a non-empty string, got 5"),
+        ("workers = 0", "workers: expected an integer >= 1, got 0"),
+        ("workers = true", "workers: expected an integer >= 1, got True"),
+        ("episode_fn = 3", "episode_fn: expected a non-empty string, got 3"),
+    ],
+)
+def test_sweep_file_entry_types(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], line: str, match: str
+) -> None:
+    f = tmp_path / "s.toml"
+    f.write_text(f'scenarios = "doorway"\nseeds = 0\nduration_s = 1\n{line}\n')
+    assert main(["sweep", str(f), "--serial", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "s.toml" in err and match in err
+
+
+def test_a_corrupt_part_file_is_named_and_its_episode_run_again(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec = SweepSpec(["doorway"], range(3), 60.0, fn=SYNTH)
+    run_sweep(spec, out=tmp_path, serial=True, progress=False)
+    eps = list(spec.episodes())
+    part = ResultStore(tmp_path).part_path(eps[1].key)
+    good = load_results(tmp_path)
+    with open(part, "r+b") as fh:
+        fh.truncate(100)
+    with pytest.raises(InputError, match=rf"corrupt or truncated.*{part.name}.*run the same sweep"):
+        load_results(tmp_path)
+    assert len(load_results(tmp_path, keys={eps[0].key, eps[2].key})) == 2
+    for retry in (True, False):
+        with open(part, "r+b") as fh:
+            fh.truncate(100)
+        capsys.readouterr()
+        summary = run_sweep(spec, out=tmp_path, serial=True, progress=False, retry_failed=retry)
+        assert summary.ran == 1 and summary.skipped == 2
+        err = capsys.readouterr().err
+        assert f"warning: {str(part)!r} cannot be read" in err and "runs again" in err
+        df = load_results(tmp_path)
+        assert len(df) == 3 and (df["status"] == "ok").all()
+    cols = ["key", "mean_speed_m_s"]
+    assert (
+        df[cols]
+        .sort_values("key")
+        .reset_index(drop=True)
+        .equals(good[cols].sort_values("key").reset_index(drop=True))
+    )
+
+
+def test_barn_seed_and_dataset_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    assert main(["barn", "--dataset", str(afile), "--worlds", "0"]) == 2
+    assert f"{str(afile)!r} is not a directory" in capsys.readouterr().err
+    assert main(["barn", "--dataset", str(afile)]) == 2
+    assert "is not a directory" in capsys.readouterr().err
+    if (DATA / "grid_files").is_dir():
+        assert main(["barn", "--dataset", str(DATA), "--worlds", "0", "--sensor", "ideal",
+                     "--seed", "-1"]) == 2  # fmt: skip
+        assert "--seed: expected an integer >= 0, got -1" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------ 7. the up-front input check
+@pytest.mark.parametrize(
+    ("params", "match"),
+    [
+        ({"safety.v_max_m_s": [0.6]}, r"safety.v_max_m_s=0.6: .*stopping distance"),
+        ({"sensor.exposure_dn": [-5, 200]}, r"sensor.exposure_dn=-5: .*exposure_dn"),
+        ({"rig.width_px": [16, 20]}, r"rig.width_px=16: .*width_px"),
+        # each value alone is fine; the pair leaves 2 px regions
+        ({"rig.width_px": [640, 24], "rig.grid": [(5, 8), (5, 10)]},
+         r"rig.grid=\(5, 10\), rig.width_px=24: .*width_px"),
+    ],
+)  # fmt: skip
+def test_the_input_check_builds_what_the_simulator_builds(params: dict, match: str) -> None:
+    spec = SweepSpec(["doorway"], [0, 1], 1.0, params)
+    with pytest.raises(ConfigError, match=match):
+        check_simulator_inputs(spec)
+
+
+def test_a_bad_safety_value_stops_the_sweep_before_any_episode(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "sv"
+    rc = main(["sweep", "--scenarios", "doorway", "--seeds", "0,1", "--duration", "1",
+               "--set", "safety.v_max_m_s=0.6", "--out", str(out), "--serial"])  # fmt: skip
+    assert rc == 2
+    assert "safety.v_max_m_s=0.6" in capsys.readouterr().err
+    assert not out.exists()
+
+
+# ------------------------------------------------------------ 8. small ones
+def test_reproduce_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "r"
+    assert main(["reproduce", "--out", str(out)]) == 2
+    assert "missing --hours H (needed to run episodes" in capsys.readouterr().err
+    assert main(["reproduce", "--hours", "0.01", "--out", str(out), "--workers", "0"]) == 2
+    assert "--workers: expected an integer >= 1, got 0" in capsys.readouterr().err
+    assert main(["reproduce", "--hours", "0.01", "--out", str(out),
+                 "--dropoff-episode", "0"]) == 2  # fmt: skip
+    assert "--dropoff-episode: expected a positive number of seconds" in capsys.readouterr().err
+    assert main(["reproduce", "--report-only", "--out", str(out)]) == 2
+    assert "no results.parquet to read" in capsys.readouterr().err
+    assert not out.exists()
+    # --report-only and --pictures-only need no --hours
+    main(_reproduce(out, "--hours", "0.05"))
+    capsys.readouterr()
+    for flag in ("--report-only", "--pictures-only"):
+        main(["reproduce", flag, "--episode", "60", "--out", str(out), "--serial",
+              "--no-sensitivity", "--no-progress"])  # fmt: skip
+        assert "report:" in capsys.readouterr().err
+    help_text = subprocess.run(
+        [sys.executable, "-m", "focusnav", "reproduce", "--help"],
+        capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    assert "not with --report-only" in " ".join(help_text.split())
+
+
+def test_execute_episode_of_a_file_scenario_records_its_digest(tmp_path: Path) -> None:
+    f = tmp_path / "mine.toml"
+    f.write_text(SCENARIO)
+    ep = next(SweepSpec([str(f)], [0], 1.0, fn=SYNTH).episodes())
+    rec = execute_episode(ep)
+    assert rec["status"] == "ok" and len(rec["scenario_sha256"]) == 64
