@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
@@ -21,6 +22,9 @@ from scipy import special
 from focusnav._util import ConfigError, did_you_mean
 
 __all__ = ["FloorPrediction", "Rig", "blur_diameter_m"]
+
+#: Largest |Rig.forward_m| (m): the cameras ride on the robot, not a metre off it.
+MAX_FORWARD_M = 1.0
 
 
 def blur_diameter_m(
@@ -151,11 +155,15 @@ class FloorPrediction:
         }
 
 
+def _number(name: str, value: Any, expected: str = "a number") -> float:
+    """``value`` as a float if it is a real number (not a bool, a string or None)."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"Rig.{name}: expected {expected}, got {value!r}")
+    return float(value)
+
+
 def _positive(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"Rig.{name}: expected a positive number, got {value!r}") from None
+    v = _number(name, value, "a positive number")
     if not math.isfinite(v) or v <= 0:
         raise ConfigError(f"Rig.{name}: expected a positive finite number, got {value!r}")
     return v
@@ -221,15 +229,28 @@ class Rig:
             if name == "convergence_m" and self.convergence_m == math.inf:
                 continue
             _positive(name, getattr(self, name))
-        if not (math.isfinite(self.spacing_m) and self.spacing_m >= 0):
+        for name in ("spacing_m", "forward_m", "pitch_deg"):
+            v = _number(name, getattr(self, name), "a finite number")
+            if not math.isfinite(v):
+                raise ConfigError(f"Rig.{name}: expected a finite number, got {v!r}")
+        if not self.spacing_m >= 0:
             raise ConfigError(
                 f"Rig.spacing_m: expected a finite number >= 0, got {self.spacing_m!r}"
+            )
+        if not abs(self.forward_m) <= MAX_FORWARD_M:
+            raise ConfigError(
+                f"Rig.forward_m: expected an offset within +-{MAX_FORWARD_M} m of the robot's "
+                f"centre, got {self.forward_m!r}"
             )
         for name in ("width_px", "height_px"):
             v = getattr(self, name)
             if not isinstance(v, int | np.integer) or isinstance(v, bool) or v < 2:
                 raise ConfigError(f"Rig.{name}: expected an integer >= 2, got {v!r}")
-        focus = tuple(float(s) for s in self.focus_m)
+        if isinstance(self.focus_m, str) or not isinstance(self.focus_m, Sequence | np.ndarray):
+            raise ConfigError(
+                f"Rig.focus_m: expected a list of focus distances in m, got {self.focus_m!r}"
+            )
+        focus = tuple(_number("focus_m", s, "a list of focus distances in m") for s in self.focus_m)
         object.__setattr__(self, "focus_m", focus)
         if len(focus) < 2:
             raise ConfigError(f"Rig.focus_m: expected at least 2 focus distances, got {focus!r}")
@@ -247,8 +268,10 @@ class Rig:
             raise ConfigError(
                 f"Rig.pitch_deg: expected a pitch in (-90, 90) degrees, got {self.pitch_deg!r}"
             )
-        g = tuple(self.grid)
-        if len(g) != 2 or not all(isinstance(x, int | np.integer) and x >= 1 for x in g):
+        g = tuple(self.grid) if isinstance(self.grid, Sequence | np.ndarray) else ()
+        if len(g) != 2 or not all(
+            isinstance(x, int | np.integer) and not isinstance(x, bool) and x >= 1 for x in g
+        ):
             raise ConfigError(
                 f"Rig.grid: expected (rows, cols) of positive integers, got {self.grid!r}"
             )

@@ -5,12 +5,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
+import re
 from typing import Any
 
 import numpy as np
 
-from focusnav._util import ConfigError
+from focusnav._util import ConfigError, InputError
+
+#: Largest --t (s): the people walk there step by step before the frame is rendered.
+MAX_T_S = 7200.0
+
+_CAMERA_FILE = re.compile(r"^camera_\d+\.png$")
 
 HELP = "render the cameras of one moment of a scenario and print its depth map"
 
@@ -58,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from focusnav import depth_map
     from focusnav.cli.sim import parse_overrides
     from focusnav.sim.people import Crowd
+    from focusnav.sim.report import prepare_out_dir
     from focusnav.sim.run import _build_renderer
     from focusnav.sim.scenarios import load_scenario
 
@@ -73,15 +79,27 @@ def run(args: argparse.Namespace) -> int:
             px, py, pyaw = (float(v) for v in args.pose.split(","))
         except ValueError:
             raise ConfigError(f"--pose: expected X,Y,YAW_DEG, got {args.pose!r}") from None
+        if not all(math.isfinite(v) for v in (px, py, pyaw)) or abs(pyaw) > 360:
+            raise ConfigError(
+                f"--pose: expected finite X,Y and a yaw within +-360 degrees, got {args.pose!r}"
+            )
         x, y, yaw = px, py, math.radians(pyaw)
     base_z = world.floor_height(x, y)
     if not math.isfinite(base_z):
         raise ConfigError(f"--pose: ({x}, {y}) is not over any floor of {sc.name}")
+    names = [f"camera_{i}.png" for i in range(sc.rig.n_cameras)]
+    out = prepare_out_dir(args.out, names)  # before the work: a bad folder fails now
     # same random streams as `focusnav sim` with this seed
     people_ss, render_ss, _ = np.random.SeedSequence(args.seed).spawn(3)
     crowd = Crowd(world, rng=np.random.default_rng(people_ss))
     dt = sc.robot.cycle_s / sc.robot.substeps
     steps = round(args.t / dt) if crowd.people or crowd.rings else 0  # else nobody moves
+    if steps and args.t > MAX_T_S:
+        raise ConfigError(
+            f"--t: {args.t:g} s is beyond the {MAX_T_S:g} s limit for a world with people "
+            "(they walk there step by step at the simulator's rate: a longer walk takes "
+            "minutes to hours)"
+        )
     if steps:
         from tqdm import tqdm
 
@@ -106,13 +124,19 @@ def run(args: argparse.Namespace) -> int:
         base_z=base_z,
     )
     images = np.asarray(rr.images)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     files = []
-    for i, im in enumerate(images):
-        f = out / f"camera_{i}.png"
-        Image.fromarray(np.ascontiguousarray(im)).save(f)
-        files.append(str(f))
+    try:
+        for i, im in enumerate(images):
+            f = out / names[i]
+            Image.fromarray(np.ascontiguousarray(im)).save(f, format="PNG")
+            files.append(str(f))
+        for old in out.glob("camera_*.png"):  # a previous render with more cameras
+            if _CAMERA_FILE.match(old.name) and old.name not in names and old.is_file():
+                old.unlink()
+    except OSError as exc:
+        raise InputError(
+            f"--out {str(out)!r}: could not write the images ({exc.strerror or exc})"
+        ) from None
     dm = depth_map(images, grid=sc.rig.grid, measure="sad")
     result = {
         "scenario": sc.name,

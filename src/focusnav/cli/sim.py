@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 from pathlib import Path
@@ -118,13 +119,18 @@ def _terminate(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-def run(args: argparse.Namespace) -> int:
-    from focusnav.sim.report import write_report
-    from focusnav.sim.run import simulate
-    from focusnav.sim.scenarios import DEFAULT_SCENARIO, load_scenario
+def _seconds(t: float) -> str:
+    """Seconds for the summary line: one decimal below 10 s (``0.5 s``), whole above."""
+    return f"{t:.1f}" if t < 10 else f"{t:.0f}"
 
-    if args.duration is not None and not args.duration > 0:
-        raise ConfigError(f"--duration: expected a positive number of seconds, got {args.duration}")
+
+def run(args: argparse.Namespace) -> int:
+    from focusnav.sim.report import REPORT_FILES, prepare_out_dir, write_report
+    from focusnav.sim.run import simulate
+    from focusnav.sim.scenarios import DEFAULT_SCENARIO, check_duration, load_scenario
+
+    if args.duration is not None:
+        check_duration(args.duration, "--duration")
     if args.seed < 0:
         raise ConfigError(f"--seed: expected an integer >= 0, got {args.seed}")
     scenario = load_scenario(
@@ -139,7 +145,14 @@ def run(args: argparse.Namespace) -> int:
             gx, gy = (float(v) for v in args.goal.split(","))
         except ValueError:
             raise ConfigError(f"--goal: expected X,Y in metres, got {args.goal!r}") from None
+        if not math.isfinite(scenario.world.floor_height(gx, gy)):
+            raise ConfigError(
+                f"--goal {args.goal}: ({gx:g}, {gy:g}) is not over any floor of "
+                f"{scenario.name} (bounds {list(scenario.world.bounds)})"
+            )
         kw["goal"] = (gx, gy)
+    # a folder that cannot take the report fails now, not after the run
+    prepare_out_dir(out, REPORT_FILES, label="--out" if args.out else "report folder")
     recorder = None
     if args.bag:
         from focusnav.io.bags import SimBagRecorder
@@ -162,27 +175,42 @@ def run(args: argparse.Namespace) -> int:
         if recorder is not None:
             recorder.close()
             print(f"bag: {args.bag}/ ({recorder.cycles} cycles)", file=sys.stderr)
-    files = write_report(result, out, movie=not args.no_movie)
+    files: dict[str, Path] = {}
+    write_error: OSError | None = None
+    try:
+        files = write_report(result, out, movie=not args.no_movie)
+    except OSError as exc:  # the folder changed under the run: keep the metrics anyway
+        write_error = exc
     m = result.metrics
     if args.json:
         print(json.dumps(m, indent=2))
     else:
         print(
-            f"{m['scenario']} seed {m['seed']}: {m['simulated_time_s']:.0f} s simulated in "
-            f"{m['wall_time_s']:.0f} s, {m['distance_m']:.1f} m at {m['mean_speed_m_s']:.3f} m/s; "
+            f"{m['scenario']} seed {m['seed']}: {_seconds(m['simulated_time_s'])} s simulated "
+            f"in {_seconds(m['wall_time_s'])} s, {m['distance_m']:.1f} m at "
+            f"{m['mean_speed_m_s']:.3f} m/s; "
             f"{m['static_collisions']} static collisions, {m['human_contacts']} human contacts, "
             f"{m['falls']} falls; dropoffs {m['dropoff_detections']}/{m['dropoff_approaches']} "
             f"detected, {m['false_dropoff_stops']} false stops; "
             f"{m['doorway_passes']} doorway passes"
         )
+    if write_error is not None:
+        print(
+            f"focusnav: error: --out {str(out)!r}: could not write the report "
+            f"({write_error.strerror or write_error}"
+            f"{': ' + str(write_error.filename) if write_error.filename else ''}); "
+            "the metrics above are the run's",
+            file=sys.stderr,
+        )
+        return 2
     print(
         f"report: {files['metrics'].parent}/ ({', '.join(p.name for p in files.values())})",
         file=sys.stderr,
     )
     if m.get("end_reason") == "interrupted":
         print(
-            f"focusnav: interrupted after {m['simulated_time_s']:.0f} s simulated; the report "
-            "covers that part",
+            f"focusnav: interrupted after {_seconds(m['simulated_time_s'])} s simulated; the "
+            "report covers that part",
             file=sys.stderr,
         )
         return 130

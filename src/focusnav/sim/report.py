@@ -15,19 +15,23 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from focusnav._util import InputError
 from focusnav.sim.primitives import Box, Cylinder, Primitive
 from focusnav.sim.world import World
 
 if TYPE_CHECKING:
     from focusnav.sim.run import SimResult
 
-__all__ = ["label_colours", "write_report"]
+__all__ = ["REPORT_FILES", "label_colours", "prepare_out_dir", "write_report"]
 
 # label -> RGB (0-255): close, medium, far for n = 3; UNKNOWN grey, INVALID black
 _COLOURS = {
@@ -361,6 +365,55 @@ def _movie(result: SimResult, path: Path, *, fps: float = 8.0) -> None:
     imageio.mimsave(path, frames, duration=1.0 / fps, loop=0)
 
 
+#: The files a report writes (and the only ones :func:`write_report` ever removes).
+REPORT_FILES = ("metrics.json", "topdown.png", "strip.png", "run.gif")
+
+
+def prepare_out_dir(out: str | Path, names: Sequence[str], *, label: str = "--out") -> Path:
+    """Create the folder ``out`` and check that files ``names`` can be written in it.
+
+    Run before the work, so that a bad folder fails at once instead of after a long run.
+
+    Parameters
+    ----------
+    out : str or Path
+        The folder (created with its parents).
+    names : sequence of str
+        The file names that will be written there.
+    label : str
+        What to call ``out`` in errors (the command-line option).
+
+    Raises
+    ------
+    InputError
+        ``out`` exists and is not a folder, cannot be created or written, or holds a
+        folder (or other non-file) under one of ``names``.
+    """
+    d = Path(out)
+    if d.exists() and not d.is_dir():
+        raise InputError(f"{label} {str(d)!r}: exists and is not a folder")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(
+            f"{label} {str(d)!r}: cannot create the folder ({exc.strerror or exc})"
+        ) from None
+    for name in names:
+        f = d / name
+        if f.exists() and not f.is_file():
+            kind = "a folder" if f.is_dir() else "not a regular file"
+            raise InputError(f"{label} {str(d)!r}: {name} is {kind}; cannot write it")
+    try:
+        fd, probe = tempfile.mkstemp(dir=d, prefix=".focusnav-probe-")
+    except OSError as exc:
+        raise InputError(
+            f"{label} {str(d)!r}: cannot write there ({exc.strerror or exc})"
+        ) from None
+    os.close(fd)
+    os.unlink(probe)
+    return d
+
+
 def write_report(result: SimResult, out: str | Path, *, movie: bool = True) -> dict[str, Path]:
     """Write ``metrics.json``, ``topdown.png``, ``strip.png`` and ``run.gif`` into ``out``.
 
@@ -381,6 +434,9 @@ def write_report(result: SimResult, out: str | Path, *, movie: bool = True) -> d
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
     files = {"metrics": d / "metrics.json", "topdown": d / "topdown.png", "strip": d / "strip.png"}
+    gif = d / "run.gif"
+    if not (movie and result.movie) and gif.is_file():
+        gif.unlink()  # a previous report's animation would not belong to this run
     payload = dict(result.metrics)
     payload["events"] = [e.to_dict() for e in result.events]
     files["metrics"].write_text(json.dumps(payload, indent=2) + "\n")

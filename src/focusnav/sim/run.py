@@ -35,7 +35,13 @@ from focusnav._util import ConfigError
 from focusnav.sim.metrics import MetricsRecorder
 from focusnav.sim.people import Crowd
 from focusnav.sim.robot import RobotState, step_robot
-from focusnav.sim.scenarios import Scenario, load_scenario
+from focusnav.sim.scenarios import (
+    Scenario,
+    _check_rig_for_loop,
+    check_duration,
+    check_start,
+    load_scenario,
+)
 
 __all__ = ["FaultSource", "SimResult", "Snapshot", "simulate"]
 
@@ -83,8 +89,9 @@ class SimResult(Mapping[str, Any]):
     movie : list of dict
         Sub-sampled frames for the animation: ``t``, ``pose``, ``people`` (primitives),
         ``image`` (middle camera), ``labels``.
-    frames_sha256 : str
-        Hash of every rendered frame, in order (determinism check).
+    frames_sha256 : str or None
+        Hash of every rendered frame, in order (determinism check); None with a baseline
+        sensor (``ideal``, ``sonar``), which renders no frames for the controller.
     """
 
     scenario: Scenario
@@ -94,7 +101,7 @@ class SimResult(Mapping[str, Any]):
     path: NDArray[np.float64]
     snapshots: list[Snapshot] = field(default_factory=list)
     movie: list[dict[str, Any]] = field(default_factory=list)
-    frames_sha256: str = ""
+    frames_sha256: str | None = ""
 
     def __getitem__(self, key: str) -> Any:
         return self.metrics[key]
@@ -242,13 +249,18 @@ def simulate(
         raise ConfigError(
             "simulate: overrides apply to a scenario name or path, not a loaded Scenario"
         )
+    else:  # built in Python: the checks the file path makes when it is loaded
+        pre = f"{scenario.source}: " if scenario.source else ""
+        _check_rig_for_loop(scenario.rig, pre)
+        check_start(scenario.world, scenario.robot, source=scenario.source)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ConfigError(f"simulate: seed: expected an integer >= 0, got {seed!r}")
-    T = scenario.duration_s if duration_s is None else float(duration_s)
-    if not (math.isfinite(T) and T > 0):
-        raise ConfigError(
-            f"simulate: duration_s: expected a positive number of seconds, got {duration_s!r}"
-        )
+    if duration_s is None:
+        T = scenario.duration_s
+    else:
+        if isinstance(duration_s, np.floating | np.integer) and not isinstance(duration_s, bool):
+            duration_s = duration_s.item()
+        T = check_duration(duration_s, "simulate: duration_s")
     robot, world = scenario.robot, scenario.world
     cycle = robot.cycle_s
     n_cycles = max(1, round(T / cycle))
@@ -258,6 +270,12 @@ def simulate(
     injector: FaultSource = _build_faults(scenario, faults, np.random.default_rng(fault_ss))
 
     renderer = renderer if renderer is not None else _build_renderer(scenario)
+    # interlace and motion blur need the robot's velocity; without them the renderer is
+    # given none, as always (the frames of a run without them do not depend on it)
+    cam = getattr(renderer, "sensor", None)
+    pass_velocity = bool(getattr(cam, "interlace", False)) or (
+        float(getattr(cam, "exposure_s", 0.0) or 0.0) > 0
+    )
     pipe = _build_pipeline(scenario, pipeline)
     from focusnav.sim.sensors import SimHooks
 
@@ -302,13 +320,19 @@ def simulate(
             scene = world.scene(people)
             pose0, base0 = (state.x, state.y, state.yaw), state.base_z
 
-            def render_now(scene: Any = scene, pose0: Any = pose0, base0: float = base0) -> Any:
+            vel0 = {"velocity": (state.v, state.omega)} if pass_velocity else {}
+
+            def render_now(
+                scene: Any = scene, pose0: Any = pose0, base0: float = base0, vel0: Any = vel0
+            ) -> Any:
                 return np.asarray(
-                    renderer.render(scene, pose=pose0, rng=render_rng, base_z=base0).images
+                    renderer.render(scene, pose=pose0, rng=render_rng, base_z=base0, **vel0).images
                 )
 
             if hooks.sensor is None:
                 render_kw = dict(injector.render_overrides(t))
+                if pass_velocity:
+                    render_kw.setdefault("velocity", (state.v, state.omega))
                 rr = renderer.render(
                     scene,
                     pose=(state.x, state.y, state.yaw),
@@ -426,7 +450,8 @@ def simulate(
         "end_reason": end_reason,
         "sim_speed_x": round(k_done * cycle / wall, 3) if wall else None,
         "render_size_px": [scenario.rig.width_px, scenario.rig.height_px],
-        "frames_sha256": digest.hexdigest(),
+        # a baseline sensor renders only the frames the report keeps: no frames to hash
+        "frames_sha256": digest.hexdigest() if hooks.sensor is None else None,
     }
     extra.update(injector.summary())
     extra.update(hooks.metrics((state.x, state.y, state.yaw)))
@@ -439,7 +464,7 @@ def simulate(
         path=path[:k_done],
         snapshots=snaps,
         movie=movie,
-        frames_sha256=digest.hexdigest(),
+        frames_sha256=digest.hexdigest() if hooks.sensor is None else None,
     )
 
 
@@ -449,16 +474,29 @@ _NEAR_M = 1.5  # statics farther than this from the body cannot be reached withi
 def _near(statics: list[Any], state: RobotState, robot: Any) -> list[Any]:
     """The static primitives within :data:`_NEAR_M` of the body (collisions, clearance).
 
-    When there are none, the nearest one overlapping the body's height range, so that
-    ``min_clearance_m`` stays exact.
+    When none of those overlaps the body's height range (only the floor is near), also the
+    ones that do and are nearest (all within one cycle's travel, twice, of the nearest), so
+    that ``min_clearance_m`` stays exact. They are too far to touch within the cycle.
     """
     r = robot.radius_m
-    near = [p for p in statics if p.distance_xy(state.x, state.y) - r < _NEAR_M]
-    if near:
-        return near
+    x, y = state.x, state.y
     lo, hi = state.base_z + robot.step_tolerance_m, state.base_z + robot.body_height_m
-    body = [p for p in statics if p.z1 > lo and p.z0 < hi]
-    return [min(body, key=lambda p: p.distance_xy(state.x, state.y))] if body else []
+    near: list[Any] = []
+    body: list[tuple[float, Any]] = []
+    reached = False
+    for p in statics:
+        d = p.distance_xy(x, y)
+        overlaps = p.z1 > lo and p.z0 < hi
+        if d - r < _NEAR_M:
+            near.append(p)
+            reached = reached or overlaps
+        elif overlaps:
+            body.append((d, p))
+    if reached or not body:
+        return near
+    nearest = min(d for d, _ in body)
+    reach = 2 * robot.max_speed_m_s * robot.cycle_s + 1e-6
+    return near + [p for d, p in body if d <= nearest + reach]
 
 
 def crowd_snapshot(crowd: Crowd) -> list[Any]:

@@ -12,6 +12,7 @@ a static scene still gives frames that differ (a frozen-frame detector relies on
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
@@ -25,10 +26,9 @@ __all__ = ["SensorModel"]
 
 
 def _check(name: str, value: Any, *, lo: float, lo_inclusive: bool = True) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"SensorModel.{name}: expected a number, got {value!r}") from None
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"SensorModel.{name}: expected a number, got {value!r}")
+    v = float(value)
     ok = math.isfinite(v) and (v >= lo if lo_inclusive else v > lo)
     if not ok:
         rel = ">=" if lo_inclusive else ">"
@@ -95,11 +95,23 @@ class SensorModel:
         v = _check("vignetting", self.vignetting, lo=0.0)
         if v >= 1.0:
             raise ConfigError(f"SensorModel.vignetting: expected a number in [0, 1), got {v!r}")
-        if not isinstance(self.motion_samples, int) or self.motion_samples < 1:
+        if not isinstance(self.interlace, bool | np.bool_):
+            raise ConfigError(
+                f"SensorModel.interlace: expected true or false, got {self.interlace!r}"
+            )
+        if (
+            isinstance(self.motion_samples, bool)
+            or not isinstance(self.motion_samples, int)
+            or self.motion_samples < 1
+        ):
             raise ConfigError(
                 f"SensorModel.motion_samples: expected an integer >= 1, got {self.motion_samples!r}"
             )
         g = self.gains
+        if isinstance(g, str) or not isinstance(g, int | float | Sequence | np.ndarray):
+            raise ConfigError(
+                f"SensorModel.gains: expected a number or one number per camera, got {g!r}"
+            )
         gs = (g,) if isinstance(g, int | float) else tuple(g)
         for x in gs:
             _check("gains", x, lo=0.0, lo_inclusive=False)

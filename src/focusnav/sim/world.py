@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import numbers
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
@@ -56,6 +57,37 @@ BEHAVIOURS: tuple[str, ...] = ("static", "random_walk", "approach", "herd")
 DROPOFF_MIN_M = 0.05
 
 Rect = tuple[float, float, float, float]
+
+#: Upper bounds on counts that cost time per step or per floor (a hostile file would
+#: otherwise hang the loader or the loop): treads of one flight, people of one crowd,
+#: children of one ring.
+MAX_STAIR_STEPS = 500
+MAX_CROWD = 500
+MAX_RING_CHILDREN = 200
+
+
+def _num(value: Any, what: str, *, positive: bool = False, nonneg: bool = False) -> float:
+    """``value`` as a finite float (not a bool or a string); the same messages as a file's."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, numbers.Real)
+        or not math.isfinite(float(value))
+    ):
+        raise ConfigError(f"{what}: expected a finite number, got {value!r}")
+    v = float(value)
+    if positive and v <= 0:
+        raise ConfigError(f"{what}: expected a positive number, got {value!r}")
+    if nonneg and v < 0:
+        raise ConfigError(f"{what}: expected a number >= 0, got {value!r}")
+    return v
+
+
+def _count(value: Any, what: str, *, minimum: int, maximum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"{what}: expected an integer >= {minimum}, got {value!r}")
+    if value > maximum:
+        raise ConfigError(f"{what}: {value} is more than the limit of {maximum}")
+    return int(value)
 
 
 # --------------------------------------------------------------------------- records
@@ -140,6 +172,26 @@ class PersonSpec:
     material: Material = field(default_factory=lambda: Material("cloth", albedo=0.45))
     name: str = ""
 
+    def __post_init__(self) -> None:
+        who = f"person {self.name!r}" if self.name else "person"
+        _num(self.x, f"{who}: x")
+        _num(self.y, f"{who}: y")
+        if self.behaviour not in BEHAVIOURS:
+            raise ConfigError(
+                f"{who}: behaviour: expected one of {BEHAVIOURS}, "
+                f"got {self.behaviour!r}{did_you_mean(str(self.behaviour), BEHAVIOURS)}"
+            )
+        _num(self.speed_m_s, f"{who}: speed_m_s", nonneg=True)
+        _num(self.radius_m, f"{who}: radius_m", positive=True)
+        _num(self.height_m, f"{who}: height_m", positive=True)
+        _num(self.stop_gap_m, f"{who}: stop_gap_m", nonneg=True)
+        _num(self.pause_s, f"{who}: pause_s", nonneg=True)
+        _num(self.start_s, f"{who}: start_s", nonneg=True)
+        if self.area is not None:
+            _rect(self.area, f"{who}: area")
+        if self.goal is not None:
+            _point(self.goal, f"{who}: goal")
+
 
 @dataclass(frozen=True)
 class CrowdSpec:
@@ -154,6 +206,28 @@ class CrowdSpec:
     speed_m_s: tuple[float, float] = (0.5, 1.1)
     goal: tuple[float, float] | None = None
     start_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        _count(self.count, "crowd: count", minimum=0, maximum=MAX_CROWD)
+        _rect(self.area, "crowd: area")
+        if not self.mix:
+            raise ConfigError("crowd: mix: expected positive weights for at least one behaviour")
+        for b, w in self.mix:
+            if b not in BEHAVIOURS:
+                raise ConfigError(
+                    f"crowd: mix: unknown behaviour {b!r}{did_you_mean(str(b), BEHAVIOURS)}"
+                )
+            _num(w, f"crowd: mix.{b}", nonneg=True)
+        if sum(w for _, w in self.mix) <= 0:
+            raise ConfigError("crowd: mix: expected positive weights for at least one behaviour")
+        lo, hi = _point(self.speed_m_s, "crowd: speed_m_s")
+        if not 0 <= lo <= hi:
+            raise ConfigError(
+                f"crowd: speed_m_s: expected (min, max) with 0 <= min <= max, got {(lo, hi)!r}"
+            )
+        if self.goal is not None:
+            _point(self.goal, "crowd: goal")
+        _num(self.start_s, "crowd: start_s", nonneg=True)
 
 
 @dataclass(frozen=True)
@@ -176,6 +250,20 @@ class RingSpec:
     approach_m: float = 1.5
     start_s: float = 0.0
     material: Material = field(default_factory=lambda: Material("cloth", albedo=0.55))
+
+    def __post_init__(self) -> None:
+        _count(self.children, "ring: children", minimum=3, maximum=MAX_RING_CHILDREN)
+        for name in ("radius_m", "child_radius_m", "height_m", "hand_height_m"):
+            _num(getattr(self, name), f"ring: {name}", positive=True)
+        _num(self.angular_speed_rad_s, "ring: angular_speed_rad_s")
+        for name in ("follow_m_s", "approach_m", "start_s"):
+            _num(getattr(self, name), f"ring: {name}", nonneg=True)
+        chord = 2 * self.radius_m * math.sin(math.pi / self.children)
+        if chord <= 2 * self.child_radius_m:
+            raise ConfigError(
+                f"ring: radius_m: children (radius {self.child_radius_m} m) overlap on a ring "
+                f"of radius {self.radius_m} m"
+            )
 
 
 # ----------------------------------------------------------------------------- world
@@ -339,20 +427,10 @@ class WorldBuilder:
         start: Sequence[float] = (0.0, 0.0, 0.0),
         name: str = "",
     ) -> None:
-        if len(bounds) != 4 or not (bounds[0] < bounds[2] and bounds[1] < bounds[3]):
-            raise ConfigError(
-                "WorldBuilder: bounds: expected (x0, y0, x1, y1) with x0 < x1 and y0 < y1, "
-                f"got {tuple(bounds)!r}"
-            )
-        self._bounds: Rect = (
-            float(bounds[0]),
-            float(bounds[1]),
-            float(bounds[2]),
-            float(bounds[3]),
-        )
-        self._illuminance = float(illuminance)
-        self._sky = float(sky)
-        self._start = (float(start[0]), float(start[1]), float(start[2]))
+        self._bounds: Rect = _rect(bounds, "WorldBuilder: bounds")
+        self._illuminance = _num(illuminance, "WorldBuilder: illuminance", positive=True)
+        self._sky = _num(sky, "WorldBuilder: sky", nonneg=True)
+        self._start = _pose(start, "WorldBuilder: start")
         self._name = name
         self._floors: list[tuple[Rect, float, Material, float, str]] = []
         self._prims: list[Primitive] = []
@@ -378,7 +456,15 @@ class WorldBuilder:
         solid step whose sides are the risers.
         """
         r = _rect(rect, "floor rect")
-        self._floors.append((r, float(z), _material(material, "carpet"), float(light), name))
+        self._floors.append(
+            (
+                r,
+                _num(z, "floor: z"),
+                _material(material, "carpet"),
+                _num(light, "floor: light", nonneg=True),
+                name,
+            )
+        )
         return self
 
     def stairs(
@@ -403,8 +489,10 @@ class WorldBuilder:
             raise ConfigError(
                 f"stairs {name!r}: up: expected one of '+x', '-x', '+y', '-y', got {up!r}"
             )
-        if not isinstance(steps, int) or steps < 1:
-            raise ConfigError(f"stairs {name!r}: steps: expected an integer >= 1, got {steps!r}")
+        _count(steps, f"stairs {name!r}: steps", minimum=1, maximum=MAX_STAIR_STEPS)
+        z_bottom = _num(z_bottom, f"stairs {name!r}: z_bottom")
+        z_top = _num(z_top, f"stairs {name!r}: z_top")
+        light = _num(light, f"stairs {name!r}: light", nonneg=True)
         if not z_top > z_bottom:
             raise ConfigError(
                 f"stairs {name!r}: expected z_top > z_bottom, got {z_top} <= {z_bottom}"
@@ -452,7 +540,20 @@ class WorldBuilder:
         ux, uy = (bx - ax) / L, (by - ay) / L
         yaw = math.atan2(uy, ux)
         mat = _material(material, "wall_rich")
-        gaps = sorted((float(a) - float(w) / 2, float(a) + float(w) / 2) for a, w in doorways)
+        thickness = _num(thickness, f"wall {name!r}: thickness", positive=True)
+        height = _num(height, f"wall {name!r}: height", positive=True)
+        z0 = _num(z0, f"wall {name!r}: z0")
+        light = _num(light, f"wall {name!r}: light", nonneg=True)
+        doors = []
+        for i, d in enumerate(doorways):
+            a, w = _point(d, f"wall {name!r}: doorways[{i}]")
+            doors.append(
+                (
+                    _num(a, f"wall {name!r}: doorways[{i}].at", nonneg=True),
+                    _num(w, f"wall {name!r}: doorways[{i}].width", positive=True),
+                )
+            )
+        gaps = sorted((a - w / 2, a + w / 2) for a, w in doors)
         cuts: list[tuple[float, float]] = []
         pos = 0.0
         for g0, g1 in gaps:
@@ -504,7 +605,14 @@ class WorldBuilder:
         name: str = "box",
     ) -> WorldBuilder:
         """A solid box with footprint ``size = (lx, ly)`` from ``z0`` to ``z0 + height``."""
-        lx, ly = _point(size, "box size")
+        lx, ly = _point(size, f"box {name!r}: size")
+        if not (lx > 0 and ly > 0):
+            raise ConfigError(f"box {name!r}: size: expected positive sizes, got {tuple(size)!r}")
+        x, y = _num(x, f"box {name!r}: x"), _num(y, f"box {name!r}: y")
+        z0 = _num(z0, f"box {name!r}: z0")
+        height = _num(height, f"box {name!r}: height", positive=True)
+        yaw = _num(yaw, f"box {name!r}: yaw")
+        light = _num(light, f"box {name!r}: light", nonneg=True)
         self._prims.append(
             Box(
                 float(x),
@@ -536,6 +644,8 @@ class WorldBuilder:
         name: str = "slab",
     ) -> WorldBuilder:
         """A horizontal slab (seat, table top) whose top is at ``z`` (m)."""
+        z = _num(z, f"slab {name!r}: z")
+        thickness = _num(thickness, f"slab {name!r}: thickness", positive=True)
         return self.box(
             x,
             y,
@@ -561,6 +671,11 @@ class WorldBuilder:
         name: str = "cylinder",
     ) -> WorldBuilder:
         """A vertical cylinder (pillar, leg) from ``z0`` to ``z0 + height``."""
+        x, y = _num(x, f"cylinder {name!r}: x"), _num(y, f"cylinder {name!r}: y")
+        radius = _num(radius, f"cylinder {name!r}: radius", positive=True)
+        height = _num(height, f"cylinder {name!r}: height", positive=True)
+        z0 = _num(z0, f"cylinder {name!r}: z0")
+        light = _num(light, f"cylinder {name!r}: light", nonneg=True)
         self._prims.append(
             Cylinder(
                 float(x),
@@ -604,7 +719,12 @@ class WorldBuilder:
         name: str = "table",
     ) -> WorldBuilder:
         """A table: a 4 cm top at ``height`` on four legs inset 5 cm from the corners."""
-        lx, ly = _point(size, "table size")
+        lx, ly = _point(size, f"table {name!r}: size")
+        if not (lx > 0 and ly > 0):
+            raise ConfigError(f"table {name!r}: size: expected positive sizes, got {tuple(size)!r}")
+        height = _num(height, f"table {name!r}: height", positive=True)
+        yaw = _num(yaw, f"table {name!r}: yaw")
+        leg_radius = _num(leg_radius, f"table {name!r}: leg_radius", positive=True)
         self.slab(
             x,
             y,
@@ -668,6 +788,10 @@ class WorldBuilder:
         name: str = "chair",
     ) -> WorldBuilder:
         """A chair facing ``yaw``: seat slab, four legs and a backrest behind."""
+        yaw = _num(yaw, f"chair {name!r}: yaw")
+        size = _num(size, f"chair {name!r}: size", positive=True)
+        seat_height = _num(seat_height, f"chair {name!r}: seat_height", positive=True)
+        back_height = _num(back_height, f"chair {name!r}: back_height", positive=True)
         self.slab(
             x,
             y,
@@ -706,38 +830,34 @@ class WorldBuilder:
 
     # people ------------------------------------------------------------------
     def person(self, spec: PersonSpec) -> WorldBuilder:
-        """A moving person (see :class:`PersonSpec`)."""
-        if spec.behaviour not in BEHAVIOURS:
-            raise ConfigError(
-                f"person {spec.name!r}: behaviour: expected one of {BEHAVIOURS}, "
-                f"got {spec.behaviour!r}{did_you_mean(spec.behaviour, BEHAVIOURS)}"
-            )
+        """A moving person (see :class:`PersonSpec`; validated when it is made)."""
+        if not isinstance(spec, PersonSpec):
+            raise ConfigError(f"person: expected a PersonSpec, got {type(spec).__name__}")
         self._people.append(spec)
         return self
 
     def crowd(self, spec: CrowdSpec) -> WorldBuilder:
         """``count`` people placed at random by the episode rng (see :class:`CrowdSpec`)."""
-        for b, _ in spec.mix:
-            if b not in BEHAVIOURS:
-                raise ConfigError(
-                    f"crowd: mix: unknown behaviour {b!r}{did_you_mean(b, BEHAVIOURS)}"
-                )
+        if not isinstance(spec, CrowdSpec):
+            raise ConfigError(f"crowd: expected a CrowdSpec, got {type(spec).__name__}")
         self._crowds.append(spec)
         return self
 
     def ring(self, spec: RingSpec) -> WorldBuilder:
         """Children who encircle the robot holding hands (see :class:`RingSpec`)."""
+        if not isinstance(spec, RingSpec):
+            raise ConfigError(f"ring: expected a RingSpec, got {type(spec).__name__}")
         self._rings.append(spec)
         return self
 
     def light(self, rect: Sequence[float], level: float) -> WorldBuilder:
         """Multiply the light of every primitive whose footprint centre lies in ``rect``."""
-        self._lights.append((_rect(rect, "light rect"), float(level)))
+        self._lights.append((_rect(rect, "light rect"), _num(level, "light: level", nonneg=True)))
         return self
 
     def start(self, x: float, y: float, yaw: float = 0.0) -> WorldBuilder:
         """The robot's start pose (m, m, rad)."""
-        self._start = (float(x), float(y), float(yaw))
+        self._start = _pose((x, y, yaw), "start")
         return self
 
     def build(self) -> World:
@@ -784,11 +904,34 @@ class WorldBuilder:
         )
 
 
+def _finite_seq(r: Any, n: int) -> tuple[float, ...]:
+    """``r`` as ``n`` finite floats, or ValueError."""
+    if isinstance(r, str | bytes) or not isinstance(r, Sequence | Iterable):
+        raise ValueError
+    vals = list(r)
+    if len(vals) != n or any(
+        isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(float(v))
+        for v in vals
+    ):
+        raise ValueError
+    return tuple(float(v) for v in vals)
+
+
+def _pose(p: Any, what: str) -> tuple[float, float, float]:
+    try:
+        x, y, yaw = _finite_seq(p, 3)
+    except ValueError:
+        raise ConfigError(f"{what}: expected (x, y, yaw) of finite numbers, got {p!r}") from None
+    return (x, y, yaw)
+
+
 def _rect(r: Sequence[float], what: str) -> Rect:
     try:
-        x0, y0, x1, y1 = (float(v) for v in r)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{what}: expected (x0, y0, x1, y1), got {r!r}") from None
+        x0, y0, x1, y1 = _finite_seq(r, 4)
+    except ValueError:
+        raise ConfigError(
+            f"{what}: expected (x0, y0, x1, y1) of finite numbers, got {r!r}"
+        ) from None
     if not (x0 < x1 and y0 < y1):
         raise ConfigError(f"{what}: expected x0 < x1 and y0 < y1, got {tuple(r)!r}")
     return (x0, y0, x1, y1)
@@ -796,9 +939,9 @@ def _rect(r: Sequence[float], what: str) -> Rect:
 
 def _point(p: Sequence[float], what: str) -> tuple[float, float]:
     try:
-        a, b = (float(v) for v in p)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{what}: expected a pair of numbers, got {p!r}") from None
+        a, b = _finite_seq(p, 2)
+    except ValueError:
+        raise ConfigError(f"{what}: expected a pair of finite numbers, got {p!r}") from None
     return (a, b)
 
 
@@ -874,7 +1017,14 @@ class _Table:
             self.fail(key, f"expected a number >= 0, got {v!r}")
         return float(v)
 
-    def integer(self, key: str, default: int | None = None, *, minimum: int = 0) -> int:
+    def integer(
+        self,
+        key: str,
+        default: int | None = None,
+        *,
+        minimum: int = 0,
+        maximum: int | None = None,
+    ) -> int:
         self.seen.add(key)
         if key not in self.data:
             if default is None:
@@ -883,6 +1033,8 @@ class _Table:
         v = self.data[key]
         if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
             self.fail(key, f"expected an integer >= {minimum}, got {v!r}")
+        if maximum is not None and v > maximum:
+            self.fail(key, f"{v} is more than the limit of {maximum}")
         return int(v)
 
     def text(
@@ -928,6 +1080,12 @@ class _Table:
         ):
             self.fail(key, f"expected a list of {n} finite numbers, got {v!r}")
         return tuple(float(x) for x in v)
+
+    def sizes(self, key: str, default: Sequence[float] | None = None) -> tuple[float, float]:
+        v = self.vec(key, 2, default)
+        if not (v[0] > 0 and v[1] > 0):
+            self.fail(key, f"expected [lx, ly] of positive sizes, got {list(v)!r}")
+        return (v[0], v[1])
 
     def rect(self, key: str, default: Rect | None = None) -> Rect:
         r = self.vec(key, 4, default)
@@ -1018,7 +1176,7 @@ def world_from_dict(data: Mapping[str, Any], *, source: str = "", path: str = "w
                 s.rect("rect"),
                 z_bottom=s.num("z_bottom"),
                 z_top=s.num("z_top"),
-                steps=s.integer("steps", minimum=1),
+                steps=s.integer("steps", minimum=1, maximum=MAX_STAIR_STEPS),
                 up=s.text("up", "+x", choices=("+x", "-x", "+y", "-y")),
                 material=s.material("material", "concrete"),
                 light=s.num("light", 1.0, nonneg=True),
@@ -1052,95 +1210,96 @@ def world_from_dict(data: Mapping[str, Any], *, source: str = "", path: str = "w
         light = o.num("light", 1.0, nonneg=True)
         x, y = o.num("x"), o.num("y")
         yaw = math.radians(o.num("yaw_deg", 0.0))
-        if kind == "box":
-            b.box(
-                x,
-                y,
-                size=o.vec("size", 2),
-                z0=o.num("z0", 0.0),
-                height=o.num("height", positive=True),
-                yaw=yaw,
-                material=o.material("material", "wall_rich"),
-                light=light,
-                name=name,
-            )
-        elif kind == "slab":
-            b.slab(
-                x,
-                y,
-                size=o.vec("size", 2),
-                z=o.num("z", positive=True),
-                thickness=o.num("thickness", 0.04, positive=True),
-                yaw=yaw,
-                material=o.material("material", "wall_rich"),
-                light=light,
-                name=name,
-            )
-        elif kind == "cylinder":
-            b.cylinder(
-                x,
-                y,
-                radius=o.num("radius", positive=True),
-                height=o.num("height", positive=True),
-                z0=o.num("z0", 0.0),
-                material=o.material("material", "concrete"),
-                light=light,
-                name=name,
-            )
-        elif kind == "bush":
-            b.bush(
-                x,
-                y,
-                radius=o.num("radius", 0.5, positive=True),
-                height=o.num("height", 0.9, positive=True),
-                light=light,
-                name=name,
-            )
-        elif kind == "table":
-            b.table(
-                x,
-                y,
-                size=o.vec("size", 2, (1.2, 0.6)),
-                height=o.num("height", 0.72, positive=True),
-                yaw=yaw,
-                leg_radius=o.num("leg_radius", 0.025, positive=True),
-                material=o.material("material", "wall_rich"),
-                light=light,
-                name=name,
-            )
-        else:
-            b.chair(
-                x,
-                y,
-                yaw=yaw,
-                size=o.num("size", 0.45, positive=True),
-                seat_height=o.num("seat_height", 0.45, positive=True),
-                back_height=o.num("back_height", 0.85, positive=True),
-                material=o.material("material", "wall_rich"),
-                light=light,
-                name=name,
-            )
+        with o.context():
+            if kind == "box":
+                b.box(
+                    x,
+                    y,
+                    size=o.sizes("size"),
+                    z0=o.num("z0", 0.0),
+                    height=o.num("height", positive=True),
+                    yaw=yaw,
+                    material=o.material("material", "wall_rich"),
+                    light=light,
+                    name=name,
+                )
+            elif kind == "slab":
+                b.slab(
+                    x,
+                    y,
+                    size=o.sizes("size"),
+                    z=o.num("z", positive=True),
+                    thickness=o.num("thickness", 0.04, positive=True),
+                    yaw=yaw,
+                    material=o.material("material", "wall_rich"),
+                    light=light,
+                    name=name,
+                )
+            elif kind == "cylinder":
+                b.cylinder(
+                    x,
+                    y,
+                    radius=o.num("radius", positive=True),
+                    height=o.num("height", positive=True),
+                    z0=o.num("z0", 0.0),
+                    material=o.material("material", "concrete"),
+                    light=light,
+                    name=name,
+                )
+            elif kind == "bush":
+                b.bush(
+                    x,
+                    y,
+                    radius=o.num("radius", 0.5, positive=True),
+                    height=o.num("height", 0.9, positive=True),
+                    light=light,
+                    name=name,
+                )
+            elif kind == "table":
+                b.table(
+                    x,
+                    y,
+                    size=o.sizes("size", (1.2, 0.6)),
+                    height=o.num("height", 0.72, positive=True),
+                    yaw=yaw,
+                    leg_radius=o.num("leg_radius", 0.025, positive=True),
+                    material=o.material("material", "wall_rich"),
+                    light=light,
+                    name=name,
+                )
+            else:
+                b.chair(
+                    x,
+                    y,
+                    yaw=yaw,
+                    size=o.num("size", 0.45, positive=True),
+                    seat_height=o.num("seat_height", 0.45, positive=True),
+                    back_height=o.num("back_height", 0.85, positive=True),
+                    material=o.material("material", "wall_rich"),
+                    light=light,
+                    name=name,
+                )
         o.done()
     for p in t.tables("people"):
         area = p.rect("area") if p.has("area") else None
         goal = p.vec("goal", 2) if p.has("goal") else None
-        b.person(
-            PersonSpec(
-                x=p.num("x"),
-                y=p.num("y"),
-                behaviour=p.text("behaviour", "random_walk", choices=BEHAVIOURS),
-                speed_m_s=p.num("speed", 0.8, nonneg=True),
-                radius_m=p.num("radius", 0.22, positive=True),
-                height_m=p.num("height", 1.7, positive=True),
-                area=area,
-                goal=(goal[0], goal[1]) if goal else None,
-                stop_gap_m=p.num("stop_gap", 0.3, nonneg=True),
-                pause_s=p.num("pause", 2.0, nonneg=True),
-                start_s=p.num("start", 0.0, nonneg=True),
-                material=p.material("material", "cloth"),
-                name=p.text("name", p.path),
-            )
+        person: dict[str, Any] = dict(
+            x=p.num("x"),
+            y=p.num("y"),
+            behaviour=p.text("behaviour", "random_walk", choices=BEHAVIOURS),
+            speed_m_s=p.num("speed", 0.8, nonneg=True),
+            radius_m=p.num("radius", 0.22, positive=True),
+            height_m=p.num("height", 1.7, positive=True),
+            area=area,
+            goal=(goal[0], goal[1]) if goal else None,
+            stop_gap_m=p.num("stop_gap", 0.3, nonneg=True),
+            pause_s=p.num("pause", 2.0, nonneg=True),
+            start_s=p.num("start", 0.0, nonneg=True),
+            material=p.material("material", "cloth"),
+            name=p.text("name", p.path),
         )
+        with p.context():
+            b.person(PersonSpec(**person))
         p.done()
     for c in t.tables("crowds"):
         mix_t = _Table(c.raw("mix", {"random_walk": 1.0}), f"{c.path}.mix", source)
@@ -1155,20 +1314,20 @@ def world_from_dict(data: Mapping[str, Any], *, source: str = "", path: str = "w
         lo, hi = c.vec("speed", 2, (0.5, 1.1))
         if not 0 <= lo <= hi:
             c.fail("speed", f"expected [min, max] with 0 <= min <= max, got {[lo, hi]!r}")
-        b.crowd(
-            CrowdSpec(
-                count=c.integer("count", minimum=0),
-                area=c.rect("area"),
-                mix=tuple(mix),
-                speed_m_s=(lo, hi),
-                goal=(goal[0], goal[1]) if goal else None,
-                start_s=c.num("start", 0.0, nonneg=True),
-            )
+        crowd: dict[str, Any] = dict(
+            count=c.integer("count", minimum=0, maximum=MAX_CROWD),
+            area=c.rect("area"),
+            mix=tuple(mix),
+            speed_m_s=(lo, hi),
+            goal=(goal[0], goal[1]) if goal else None,
+            start_s=c.num("start", 0.0, nonneg=True),
         )
+        with c.context():
+            b.crowd(CrowdSpec(**crowd))
         c.done()
     for r in t.tables("rings"):
-        spec = RingSpec(
-            children=r.integer("children", 8, minimum=3),
+        ring: dict[str, Any] = dict(
+            children=r.integer("children", 8, minimum=3, maximum=MAX_RING_CHILDREN),
             radius_m=r.num("radius", 1.0, positive=True),
             child_radius_m=r.num("child_radius", 0.15, positive=True),
             height_m=r.num("height", 1.15, positive=True),
@@ -1179,14 +1338,15 @@ def world_from_dict(data: Mapping[str, Any], *, source: str = "", path: str = "w
             start_s=r.num("start", 0.0, nonneg=True),
             material=r.material("material", "cloth"),
         )
-        chord = 2 * spec.radius_m * math.sin(math.pi / spec.children)
-        if chord <= 2 * spec.child_radius_m:
+        chord = 2 * ring["radius_m"] * math.sin(math.pi / ring["children"])
+        if chord <= 2 * ring["child_radius_m"]:
             r.fail(
                 "radius",
-                f"children (radius {spec.child_radius_m} m) overlap on a ring of "
-                f"radius {spec.radius_m} m",
+                f"children (radius {ring['child_radius_m']} m) overlap on a ring of "
+                f"radius {ring['radius_m']} m",
             )
-        b.ring(spec)
+        with r.context():
+            b.ring(RingSpec(**ring))
         r.done()
     for lt in t.tables("lights"):
         b.light(lt.rect("rect"), lt.num("level", nonneg=True))

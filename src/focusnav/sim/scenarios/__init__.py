@@ -23,6 +23,7 @@ validated, so ``rig.height=0.70``, ``world.illuminance=0.5`` and
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import tomllib
@@ -35,12 +36,16 @@ from typing import Any
 from focusnav._util import ConfigError, did_you_mean
 from focusnav.rig import Rig
 from focusnav.sim.robot import Nomad150
+from focusnav.sim.scenarios._yaml import read_yaml
 from focusnav.sim.world import World, world_from_dict
 
 __all__ = [
     "DEFAULT_SCENARIO",
+    "MAX_DURATION_S",
     "Scenario",
     "apply_overrides",
+    "check_duration",
+    "check_start",
     "list_scenarios",
     "load_scenario",
     "parse_value",
@@ -50,7 +55,7 @@ __all__ = [
 #: What ``focusnav sim`` runs without arguments.
 DEFAULT_SCENARIO = "empty-floor"
 
-_SUFFIXES = ("_m", "_deg", "_px", "_m_s", "_rad_s", "_m_s2", "_rad_s2", "_s")
+_SUFFIXES = ("_m", "_deg", "_px", "_m_s", "_rad_s", "_m_s2", "_rad_s2", "_s", "_dn")
 
 
 @dataclass(frozen=True)
@@ -101,15 +106,18 @@ def list_scenarios() -> list[dict[str, str]]:
 
 def _resolve(name_or_path: str | Path) -> Path:
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        if not p.is_file():
+    if p.suffix.lower() in (".toml", *_YAML) or p.exists():
+        if not p.exists():
             raise ConfigError(f"scenario file {str(p)!r} does not exist")
+        if not p.is_file():
+            what = "a directory" if p.is_dir() else "not a regular file"
+            raise ConfigError(f"scenario file {str(p)!r} is {what}; expected a .toml or .yaml file")
         return p
     shipped = {q.stem: q for q in _scenario_dir().glob("*.toml")}
     if str(name_or_path) not in shipped:
         raise ConfigError(
             f"unknown scenario {str(name_or_path)!r}{did_you_mean(str(name_or_path), shipped)} "
-            f"(shipped: {', '.join(sorted(shipped))}; or give a path to a .toml file)"
+            f"(shipped: {', '.join(sorted(shipped))}; or give a path to a .toml or .yaml file)"
         )
     return shipped[str(name_or_path)]
 
@@ -133,10 +141,50 @@ def load_scenario(
         invalid values or unknown keys (naming the file and key path).
     """
     p = _resolve(name_or_path)
-    data = _read_toml(p)
-    if overrides:
-        data = apply_overrides(data, overrides, source="--set")
-    return scenario_from_dict(data, source=str(p) if p.parent != _scenario_dir() else p.name)
+    base = _read_toml(p)
+    source = str(p) if p.parent != _scenario_dir() else p.name
+    if not overrides:
+        return scenario_from_dict(base, source=source)
+    data = apply_overrides(base, overrides, source="--set")
+    try:
+        return scenario_from_dict(data, source=source)
+    except ConfigError as exc:
+        raise _blame_override(exc, base, overrides, source) from None
+
+
+def _setting(key: str, value: Any) -> str:
+    """``--set KEY=VALUE`` as the user would have typed it (the value in TOML)."""
+
+    def toml(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, list | tuple):
+            return "[" + ",".join(toml(x) for x in v) + "]"
+        return str(v)
+
+    return f"--set {key}={toml(value)}"
+
+
+def _blame_override(
+    exc: ConfigError, base: dict[str, Any], overrides: Mapping[str, Any], source: str
+) -> ConfigError:
+    """The error of a scenario with overrides, blamed on the first override that causes it
+    (the file itself when it fails without them)."""
+    msg = str(exc).removeprefix(f"{source}: ")
+    try:
+        scenario_from_dict(base, source=source)
+    except ConfigError:
+        return exc  # the file is bad by itself
+    items = list(overrides.items())
+    for n in range(1, len(items) + 1):
+        try:
+            scenario_from_dict(apply_overrides(base, dict(items[:n])), source=source)
+        except ConfigError:
+            key, value = items[n - 1]
+            return ConfigError(f"{_setting(key, value)} (on {source}): {msg}")
+    return ConfigError(f"{', '.join(_setting(k, v) for k, v in items)} (on {source}): {msg}")
 
 
 #: Hostile-input limits of scenario/world files, checked before parsing.
@@ -144,9 +192,13 @@ MAX_FILE_BYTES = 8 * 1024 * 1024
 MAX_NESTING = 32
 
 
+_YAML = (".yaml", ".yml")
+
+
 def _read_toml(p: Path) -> dict[str, Any]:
-    """Parse a TOML file after checking its size and bracket nesting (a deeply nested or huge
-    file is rejected before the parser allocates or recurses)."""
+    """Parse a scenario file (TOML, or YAML for a .yaml/.yml name) after checking its size and
+    bracket nesting (a deeply nested or huge file is rejected before the parser allocates or
+    recurses)."""
     try:
         size = p.stat().st_size
     except OSError as exc:
@@ -171,8 +223,13 @@ def _read_toml(p: Path) -> dict[str, Any]:
             depth = max(depth - 1, 0)
         elif ch == 35:  # a comment: skip to the end of the line
             quote = 10
+    if not raw.strip():
+        raise ConfigError(f"{p}: the file is empty (expected a scenario: name, [world], ...)")
     try:
-        return tomllib.loads(raw.decode("utf-8"))
+        text = raw.decode("utf-8-sig")  # a byte-order mark is harmless
+        if p.suffix.lower() in _YAML:
+            return read_yaml(p, text)
+        return tomllib.loads(text)
     except UnicodeDecodeError:
         raise ConfigError(f"{p}: not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
@@ -182,34 +239,55 @@ def _read_toml(p: Path) -> dict[str, Any]:
 
 
 def parse_value(text: str) -> Any:
-    """A ``--set`` value: a TOML value (``0.7``, ``true``, ``[0.4, 1, 2]``) or a bare string."""
+    """A ``--set`` value: a TOML value (``0.7``, ``true``, ``[0.4, 1, 2]``), a bare comma
+    list of TOML values (``0.4,1,2`` is ``[0.4, 1, 2]``) or a bare string."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
-        return text
+        pass
+    if "," in text and "\n" not in text:
+        try:
+            return tomllib.loads(f"v = [{text}]")["v"]
+        except tomllib.TOMLDecodeError:
+            pass
+    return text
 
+
+#: Short names that would match two fields but have one documented meaning:
+#: ``rig.height`` is the mount height (``height_m``, as in the README's examples); the image
+#: height is ``rig.height_px``.
+_PREFERRED = {("rig", "height"): "height_m"}
 
 _INDEX = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\[(\d+)\]$")
 
 
 def _dataclass_key(section: str, key: str) -> str:
-    """Resolve ``key`` (maybe a short alias) against the fields of a section's dataclass."""
+    """Resolve ``key`` (maybe a short alias) against the fields of a section's dataclass.
+
+    An alias must name one field: ``sensor.exposure`` could be ``exposure_dn`` or
+    ``exposure_s`` and is an error listing both.
+    """
     known: list[str]
     if section == "rig":
         known = [f.name for f in fields(Rig)]
     elif section == "robot":
         known = [f.name for f in fields(Nomad150)]
     else:
-        try:
-            from focusnav.sim.sensor import SensorModel
-        except ImportError:
-            return key
-        known = [f.name for f in fields(SensorModel)]
+        from focusnav.sim.sensor import SensorModel
+
+        known = [f.name for f in fields(SensorModel) if f.init and not f.name.startswith("_")]
     if key in known:
         return key
-    for suf in _SUFFIXES:
-        if key + suf in known:
-            return key + suf
+    if (section, key) in _PREFERRED:
+        return _PREFERRED[section, key]
+    matches = [key + suf for suf in _SUFFIXES if key + suf in known]
+    if len(matches) == 1:
+        return matches[0]
+    if matches:
+        raise ConfigError(
+            f"ambiguous short name {key!r}; did you mean "
+            f"{' or '.join(f'{section}.{m}' for m in matches)}?"
+        )
     raise ConfigError(
         f"{section} has no parameter {key!r}{did_you_mean(key, known)} (known: {', '.join(known)})"
     )
@@ -236,7 +314,10 @@ def apply_overrides(
         if parts[0] in ("rig", "robot", "sensor"):
             if len(parts) != 2:
                 raise ConfigError(f"{pre}{dotted!r}: expected {parts[0]}.NAME")
-            parts[1] = _dataclass_key(parts[0], parts[1])
+            try:
+                parts[1] = _dataclass_key(parts[0], parts[1])
+            except ConfigError as exc:
+                raise ConfigError(f"{pre}{dotted}: {exc}") from None
             if parts[0] == "rig" and isinstance(value, list):
                 value = tuple(value)
         elif parts[0] not in ("world", "name", "description", "duration_s", "safety"):
@@ -269,6 +350,56 @@ def apply_overrides(
     return out
 
 
+#: Longest run (s): the per-cycle path, metrics and events of a run are kept in memory
+#: (4 cycles a second); 1e6 s is 11.6 days, 4 million cycles, ~0.25 GB of path alone, and
+#: about a month of computing at the default rig's speed.
+MAX_DURATION_S = 1e6
+
+
+def check_duration(value: Any, what: str) -> float:
+    """A run length in seconds: a number in ``(0, MAX_DURATION_S]`` (not a bool or string)."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not math.isfinite(value)
+        or value <= 0
+    ):
+        raise ConfigError(f"{what}: expected a positive number of seconds, got {value!r}")
+    if value > MAX_DURATION_S:
+        raise ConfigError(
+            f"{what}: {value:g} s is longer than the {MAX_DURATION_S:g} s limit (a run keeps "
+            "its per-cycle path, metrics and events in memory; split a long run into seeds)"
+        )
+    return float(value)
+
+
+#: A rig the closed loop can drive with: the paper's controller needs three labels
+#: (near, medium, far) and focusnav.depth_map needs regions of at least 3 x 3 pixels.
+_MIN_CAMERAS = 3
+_MIN_REGION_PX = 3
+
+
+def _check_rig_for_loop(rig: Rig, pre: str) -> None:
+    if rig.n_cameras < _MIN_CAMERAS:
+        raise ConfigError(
+            f"{pre}rig.focus_m: the closed loop needs >= {_MIN_CAMERAS} cameras (the paper's "
+            f"controller reads near, medium and far labels), got {len(rig.focus_m)}: "
+            f"{list(rig.focus_m)}"
+        )
+    rows, cols = rig.grid
+    for name, px, n, what in (
+        ("height_px", rig.height_px, rows, "rows"),
+        ("width_px", rig.width_px, cols, "columns"),
+    ):
+        smallest = min((i + 1) * px // n - i * px // n for i in range(n))
+        if smallest < _MIN_REGION_PX:
+            raise ConfigError(
+                f"{pre}rig.{name}: {px} px in {n} grid {what} leaves regions {smallest} px "
+                f"wide; focusnav.depth_map needs >= {_MIN_REGION_PX} px (at least "
+                f"{_MIN_REGION_PX * n} px, or fewer grid {what} via rig.grid)"
+            )
+
+
 _TOP = ("name", "description", "duration_s", "rig", "robot", "sensor", "world", "safety", "faults")
 
 
@@ -285,13 +416,10 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario
     if not isinstance(desc, str):
         raise ConfigError(f"{pre}description: expected a string, got {desc!r}")
     dur = data.get("duration_s", 180.0)
-    if (
-        isinstance(dur, bool)
-        or not isinstance(dur, int | float)
-        or not math.isfinite(dur)
-        or dur <= 0
-    ):
-        raise ConfigError(f"{pre}duration_s: expected a positive number of seconds, got {dur!r}")
+    try:
+        check_duration(dur, "duration_s")
+    except ConfigError as exc:
+        raise ConfigError(f"{pre}{exc}") from None
     sections: dict[str, dict[str, Any]] = {}
     for sec in ("rig", "robot", "sensor"):
         raw = data.get(sec, {})
@@ -308,13 +436,21 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario
         rig = Rig(**sections["rig"])
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{pre}rig: {exc}") from None
+    _check_rig_for_loop(rig, pre)
     try:
         robot = Nomad150(**sections["robot"])
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{pre}{exc}") from None
+    from focusnav.sim.sensor import SensorModel
+
+    try:
+        SensorModel(**sections["sensor"])
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{pre}sensor: {exc}") from None
     if "world" not in data:
         raise ConfigError(f"{pre}world: missing (a [world] table is required)")
     world = world_from_dict(data["world"], source=source, path="world")
+    check_start(world, robot, source=source)
     safety, faults = _safety_and_faults(data, pre)
     if not world.name:
         world = _renamed(world, name)
@@ -330,6 +466,39 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario
         safety=safety,
         faults=faults,
     )
+
+
+def check_start(world: World, robot: Nomad150, *, source: str = "") -> None:
+    """Reject a start pose where the robot's body overlaps a static primitive (a wall, a
+    piece of furniture, the riser of a step) or a ``static`` person: the robot never passes
+    through anything, so it cannot start inside something either.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``source``, ``world.start`` and what the body overlaps (its name is the
+        world file's key path unless the file named it).
+    """
+    from focusnav.sim.primitives import Cylinder
+    from focusnav.sim.robot import body_overlaps
+
+    pre = f"{source}: " if source else ""
+    x, y, _ = world.start
+    base = world.floor_height(x, y)
+    solids: list[Any] = list(world.primitives)
+    for ps in world.people:
+        if ps.behaviour == "static":
+            z = world.floor_height(ps.x, ps.y)
+            z = z if math.isfinite(z) else 0.0
+            solids.append(Cylinder(ps.x, ps.y, ps.radius_m, z, z + ps.height_m, name=ps.name))
+    for p in solids:
+        if body_overlaps(p, x, y, base, robot):
+            gap = p.distance_xy(x, y)
+            raise ConfigError(
+                f"{pre}world.start: the robot's body (radius {robot.radius_m:g} m) at "
+                f"({x:g}, {y:g}) overlaps {p.name or type(p).__name__!r} (its footprint is "
+                f"{gap:.3g} m from the centre); move the start or the obstacle"
+            )
 
 
 def _safety_and_faults(data: Mapping[str, Any], pre: str) -> tuple[dict[str, Any], tuple[Any, ...]]:
