@@ -346,6 +346,8 @@ def test_cli_text_table(capsys: pytest.CaptureFixture[str]) -> None:
         (["--f-number", "0"], "--f-number"),
         (["--pitch", "95"], "--pitch"),
         (["--min-margin", "0.5"], "--min-margin"),
+        (["--resolution", "10x10"], "--resolution/--grid"),  # regions depth_map refuses
+        (["--grid", "1000x1000"], "--resolution/--grid"),
     ],
 )
 def test_cli_bad_values_exit_2_naming_the_option(

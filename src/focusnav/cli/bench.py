@@ -44,7 +44,11 @@ def register(subparsers: Any) -> None:
             "and an OpenCV composition. Run on an otherwise idle machine."
         ),
     )
-    p.add_argument("--quick", action="store_true", help="fewer repetitions (about a second)")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="fewer repetitions: noisier medians (about 15 s on a 2-core machine)",
+    )
     p.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     p.set_defaults(func=run)
 

@@ -9,6 +9,7 @@ import re
 from typing import Any
 
 from focusnav._util import ConfigError, InputError
+from focusnav.perception._depth import _MIN_REGION
 from focusnav.rig import Rig
 
 __all__ = ["register", "run"]
@@ -152,12 +153,20 @@ def build_rig(args: argparse.Namespace) -> Rig:
         r, c = _pair("--grid", args.grid, integer=True, what="ROWSxCOLS, e.g. 5x8")
         kw["grid"] = (int(r), int(c))
     try:
-        return Rig(**kw)
+        rig = Rig(**kw)
     except ConfigError as exc:
         msg = str(exc)
         m = re.match(r"Rig\.(\w+)", msg)
         option = _OPTION.get(m.group(1), "rig") if m else "rig"
         raise InputError(f"{option}: {msg}") from None
+    rows, cols = rig.grid
+    if rig.height_px < _MIN_REGION * rows or rig.width_px < _MIN_REGION * cols:
+        raise InputError(
+            f"--resolution/--grid: {rig.width_px}x{rig.height_px} px in a {rows}x{cols} grid "
+            f"leaves regions under {_MIN_REGION} x {_MIN_REGION} px, which focusnav.depth_map "
+            f"refuses (needs at least {_MIN_REGION * cols}x{_MIN_REGION * rows} px)"
+        )
+    return rig
 
 
 def report(rig: Rig, *, min_margin: float = 1.0) -> dict[str, Any]:
