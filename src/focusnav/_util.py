@@ -1,11 +1,14 @@
-"""Small helpers shared across the package: errors and did-you-mean."""
+"""Small helpers shared across the package: errors, did-you-mean, output folders."""
 
 from __future__ import annotations
 
 import difflib
-from collections.abc import Iterable
+import os
+import tempfile
+from collections.abc import Iterable, Sequence
+from pathlib import Path
 
-__all__ = ["ConfigError", "FocusnavError", "InputError", "did_you_mean"]
+__all__ = ["ConfigError", "FocusnavError", "InputError", "check_out_dir", "did_you_mean"]
 
 
 class FocusnavError(Exception):
@@ -24,3 +27,62 @@ def did_you_mean(word: str, choices: Iterable[str]) -> str:
     """``"; did you mean 'x'?"`` for the closest choice, or ``""`` when none is close."""
     close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
     return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def check_out_dir(
+    out: str | os.PathLike[str],
+    *,
+    what: str = "--out",
+    create: bool = True,
+    files: Sequence[str] = (),
+) -> Path:
+    """Check, before the work, that the folder ``out`` can take the output.
+
+    Parameters
+    ----------
+    out : str or path
+        The folder.
+    what : str
+        What to call ``out`` in errors (the command-line option).
+    create : bool
+        Make the folder (with its parents) and check that a file can be written in it; when
+        false, only check that it is a folder or could be made, writing nothing.
+    files : sequence of str
+        Names of files that will be written there: none of them may be a folder.
+
+    Raises
+    ------
+    InputError
+        ``out`` (or a parent) is not a folder, cannot be created or written, or holds a
+        folder under one of ``files``; naming ``what``.
+    """
+    d = Path(out)
+    if d.exists() and not d.is_dir():
+        raise InputError(f"{what} {str(d)!r}: exists and is not a folder")
+    if not create:
+        parent = d.absolute()
+        while not parent.exists():
+            parent = parent.parent
+        if not parent.is_dir():
+            raise InputError(f"{what} {str(d)!r}: {str(parent)!r} is not a folder")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise InputError(f"{what} {str(d)!r}: cannot create it in {str(parent)!r}")
+        return d
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(
+            f"{what} {str(d)!r}: cannot create the folder ({exc.strerror or exc})"
+        ) from None
+    for name in files:
+        f = d / name
+        if f.exists() and not f.is_file():
+            kind = "a folder" if f.is_dir() else "not a regular file"
+            raise InputError(f"{what} {str(d)!r}: {name} is {kind}; cannot write it")
+    try:
+        fd, probe = tempfile.mkstemp(dir=d, prefix=".focusnav-probe-")
+    except OSError as exc:
+        raise InputError(f"{what} {str(d)!r}: cannot write there ({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(probe)
+    return d

@@ -299,12 +299,12 @@ def test_out_that_cannot_be_a_directory(tmp_path: Path, capsys: pytest.CaptureFi
     base = ["sweep", "--scenarios", "doorway", "--seeds", "0", "--duration", "1",
             "--episode-fn", SYNTH, "--serial"]  # fmt: skip
     assert main([*base, "--out", str(afile)]) == 2
-    assert f"--out {str(afile)!r}: exists and is not a directory" in capsys.readouterr().err
+    assert f"--out {str(afile)!r}: exists and is not a folder" in capsys.readouterr().err
     assert main([*base, "--out", str(afile / "sub")]) == 2
-    assert "is not a directory" in capsys.readouterr().err
+    assert "is not a folder" in capsys.readouterr().err
     assert main(["reproduce", "--hours", "0.01", "--out", str(afile), "--serial"]) == 2
-    assert "exists and is not a directory" in capsys.readouterr().err
-    with pytest.raises(InputError, match="not a directory"):
+    assert "exists and is not a folder" in capsys.readouterr().err
+    with pytest.raises(InputError, match="not a folder"):
         ResultStore(afile)
 
 

@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from focusnav._util import ConfigError, InputError
+from focusnav._util import ConfigError, InputError, check_out_dir
 
 __all__ = ["register", "run"]
 
@@ -182,10 +182,8 @@ def run(args: argparse.Namespace) -> int:
     }
     done_rows: dict[int, dict[str, Any]] = {}
     if out_dir is not None:
-        try:
-            (out_dir / "worlds").mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise InputError(f"--out {args.out}: cannot create the directory ({exc})") from None
+        check_out_dir(out_dir, what="--out")
+        check_out_dir(out_dir / "worlds", what="--out")
         for w in worlds:
             row = _finished(out_dir / "worlds" / f"world_{w.index}.json", settings)
             if row is not None:

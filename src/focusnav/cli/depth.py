@@ -147,10 +147,10 @@ def run(args: argparse.Namespace) -> int:
     if args.calibration:
         if args.normalisation:
             raise InputError("give --calibration or --normalisation, not both")
-        from focusnav.io.calibration import load_calibration
+        from focusnav.io.calibration import check_footage_size, load_calibration
 
         cal = load_calibration(args.calibration)
-        cal.check_size(images, what="the images")
+        check_footage_size(cal.size, images, what="the images")
         norm = cal.normalisation
     try:
         dm = depth_map(images, grid=grid, measure=args.measure, normalisation=norm, **options)

@@ -149,28 +149,6 @@ class Calibration:
         """(width, height) of the footage, pixels."""
         return (int(self.width_px), int(self.height_px))
 
-    def check_size(self, images: Any, *, what: str = "the footage") -> None:
-        """Refuse images of another size than the calibration's footage.
-
-        The floor pattern (which rows read which label) and the gains were learned at
-        ``width_px`` x ``height_px``; other footage (another resolution or crop) is not what
-        was calibrated. The loader cannot check this (it sees no footage): the tools that
-        apply a calibration call this on their first stack.
-
-        Parameters
-        ----------
-        images : (..., H, W) ndarray
-            A stack or a frame.
-        what : str
-            Name of the footage in the message.
-
-        Raises
-        ------
-        ConfigError
-            When the size differs, naming both.
-        """
-        check_footage_size(self.size, images, what=what)
-
     def monitor(self, config: Any = None, *, rig: Any = None) -> Any:
         """A :class:`focusnav.SafetyMonitor` whose floor checks expect ``floor_labels``."""
         from focusnav.safety import SafetyConfig, SafetyMonitor

@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -24,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from focusnav._util import InputError
+from focusnav._util import check_out_dir
 from focusnav.sim.primitives import Box, Cylinder, Primitive
 from focusnav.sim.world import World
 
@@ -389,29 +387,7 @@ def prepare_out_dir(out: str | Path, names: Sequence[str], *, label: str = "--ou
         ``out`` exists and is not a folder, cannot be created or written, or holds a
         folder (or other non-file) under one of ``names``.
     """
-    d = Path(out)
-    if d.exists() and not d.is_dir():
-        raise InputError(f"{label} {str(d)!r}: exists and is not a folder")
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(
-            f"{label} {str(d)!r}: cannot create the folder ({exc.strerror or exc})"
-        ) from None
-    for name in names:
-        f = d / name
-        if f.exists() and not f.is_file():
-            kind = "a folder" if f.is_dir() else "not a regular file"
-            raise InputError(f"{label} {str(d)!r}: {name} is {kind}; cannot write it")
-    try:
-        fd, probe = tempfile.mkstemp(dir=d, prefix=".focusnav-probe-")
-    except OSError as exc:
-        raise InputError(
-            f"{label} {str(d)!r}: cannot write there ({exc.strerror or exc})"
-        ) from None
-    os.close(fd)
-    os.unlink(probe)
-    return d
+    return check_out_dir(out, what=label, files=names)
 
 
 def write_report(result: SimResult, out: str | Path, *, movie: bool = True) -> dict[str, Path]:

@@ -83,9 +83,9 @@ def _num(value: Any, what: str, *, positive: bool = False, nonneg: bool = False)
 
 
 def _count(value: Any, what: str, *, minimum: int, maximum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < minimum:
         raise ConfigError(f"{what}: expected an integer >= {minimum}, got {value!r}")
-    if value > maximum:
+    if int(value) > maximum:
         raise ConfigError(f"{what}: {value} is more than the limit of {maximum}")
     return int(value)
 

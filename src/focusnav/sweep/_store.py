@@ -29,7 +29,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from focusnav._util import FocusnavError, InputError
+from focusnav._util import FocusnavError, InputError, check_out_dir
 from focusnav.sweep._spec import Episode
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -69,38 +69,6 @@ def require(module: str) -> Any:
             f"focusnav sweeps need the optional package {module.split('.')[0]!r} "
             f'({exc}); install it with: pip install "focusnav[sweep]"'
         ) from None
-
-
-def check_out_dir(out: str | Path, *, what: str = "--out", create: bool = True) -> Path:
-    """Check that ``out`` can hold a result store (a directory, or missing and creatable),
-    and make it (unless not ``create``: then only check, writing nothing).
-
-    Raises
-    ------
-    InputError
-        ``out`` (or a parent) is a file, or the directory cannot be made; naming ``what``.
-    """
-    p = Path(out)
-    if p.exists() and not p.is_dir():
-        raise InputError(f"{what} {str(p)!r}: exists and is not a directory")
-    if not create:
-        parent = p.absolute()
-        while not parent.exists():
-            parent = parent.parent
-        if not parent.is_dir():
-            raise InputError(f"{what} {str(p)!r}: {str(parent)!r} is not a directory")
-        if not os.access(parent, os.W_OK | os.X_OK):
-            raise InputError(f"{what} {str(p)!r}: cannot create it in {str(parent)!r}")
-        return p
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(
-            f"{what} {str(p)!r}: cannot create the directory ({exc.strerror or exc})"
-        ) from None
-    if not os.access(p, os.W_OK | os.X_OK):
-        raise InputError(f"{what} {str(p)!r}: the directory is not writable")
-    return p
 
 
 class CorruptPartError(InputError):
