@@ -94,7 +94,7 @@ def test_replay_gap_in_the_bag_latches_frame_timeout(
     bag = write_bag(tmp_path / "gap", stacks, times_s=times)
     code = replay(bag, tmp_path / "out", "--safety", str(no_self_test))
     err = capsys.readouterr().err
-    assert code == 1 and "frame_timeout: no stack for 0.750 s" in err
+    assert code == 1 and "frame_timeout: no stack for 0.601 s" in err
     s = summary(tmp_path / "out")
     assert s["missed_cycles"] == 12 and s["stacks"] == 12
     missed = [r for r in s["rows"] if r["index"] is None]
@@ -110,6 +110,18 @@ def test_replay_camera_that_stops_latches_frame_timeout_at_the_end(
     err = capsys.readouterr().err
     assert code == 1 and "frame_timeout" in err
     assert summary(tmp_path / "out")["stacks"] == 5
+
+
+@pytest.mark.parametrize(("gap_s", "fault"), [(0.59, False), (0.7, True), (0.8, True)])
+def test_replay_gap_just_past_the_timeout_latches_whatever_the_cycle_phase(
+    tmp_path: Path, stacks: list[np.ndarray], no_self_test: Path, gap_s: float, fault: bool
+) -> None:
+    # 0.6 s frame timeout; 0.7 and 0.8 s gaps fall between the 0.25 s cycles' judging points
+    times = [0.25 * i for i in range(6)] + [1.25 + gap_s + 0.25 * i for i in range(6)]
+    bag = write_bag(tmp_path / "gap", stacks, times_s=times)
+    code = replay(bag, tmp_path / "out", "--safety", str(no_self_test))
+    assert code == (1 if fault else 0)
+    assert any("frame_timeout" in f for f in summary(tmp_path / "out")["faults"]) == fault
 
 
 def test_replay_regular_bag_has_no_missed_cycles(

@@ -245,6 +245,13 @@ def test_bad_clock_latches(rng) -> None:
     assert "clock" in [e.kind for e in m.faults]
 
 
+@pytest.mark.parametrize("t", ["0", True, None, float("nan")])
+def test_a_time_that_is_not_a_number_latches(rng, t) -> None:
+    m = monitor()
+    assert cycle(m, t, frames(rng)).state == "fault"
+    assert [e.kind for e in m.faults] == ["clock"]
+
+
 # --------------------------------------------------------------- obstacles
 def test_unknown_in_corridor_is_an_obstacle_stop_with_turn_allowed(rng) -> None:
     m = monitor()

@@ -288,6 +288,23 @@ def test_start_inside_an_obstacle_is_rejected(tmp_path: Path, extra: str, what: 
     assert text.startswith(f"{f}: world.start: the robot's body") and what in text
 
 
+@pytest.mark.parametrize(("gap_mm", "refused"), [(3.0, True), (10.0, False)])
+def test_start_touching_an_obstacle_is_rejected(
+    tmp_path: Path, gap_mm: float, refused: bool
+) -> None:
+    # a gap under metrics.CONTACT_M (5 mm) counts as a collision at the first cycle
+    x = 0.4826 / 2 + 0.1 + gap_mm / 1000
+    f = tmp_path / "touch.toml"
+    f.write_text(
+        WORLD + f'[[world.obstacles]]\ntype="cylinder"\nx={x}\ny=0\nradius=0.1\nheight=1\n'
+    )
+    if refused:
+        with pytest.raises(ConfigError, match=r"world\.start: .* touches .*under 5 mm"):
+            load_scenario(f)
+    else:
+        load_scenario(f)
+
+
 def test_start_next_to_a_walking_person_is_fine(tmp_path: Path) -> None:
     f = tmp_path / "ok.toml"
     f.write_text(WORLD + '[[world.people]]\nx=0.3\ny=0\nbehaviour="random_walk"\n')
@@ -400,3 +417,28 @@ def test_huge_counts_in_a_file(tmp_path: Path) -> None:
     f.write_text(WORLD + "[[world.crowds]]\ncount=1000000\narea=[-3,-3,3,3]\n")
     with pytest.raises(ConfigError, match=r"world\.crowds\[0\]\.count: 1000000 is more than"):
         load_scenario(f)
+
+
+def test_builder_pieces_are_checked_when_made() -> None:
+    from focusnav.sim import CrowdSpec, Material, PersonSpec, WorldBuilder
+
+    b = WorldBuilder(bounds=(-5, -5, 5, 5))
+    with pytest.raises(ConfigError, match="unknown texture 'carpt'; did you mean 'carpet'"):
+        b.floor((-5, -5, 5, 5), material="carpt")
+    with pytest.raises(ConfigError, match=r"albedo: expected a reflectance in \(0, 1\]"):
+        b.floor((-5, -5, 5, 5), material=Material("carpet", albedo=2.0))
+    with pytest.raises(ConfigError, match="unknown texture 'clth'"):
+        PersonSpec(x=1, y=1, material=Material("clth"))
+    # a mix as a mapping, as a world file writes it
+    c = CrowdSpec(count=2, area=(0, 0, 1, 1), mix={"herd": 0.5, "random_walk": 0.5})
+    assert c.mix == (("herd", 0.5), ("random_walk", 0.5))
+
+
+def test_simulate_takes_one_fault_spec_as_a_string() -> None:
+    one = simulate("empty-floor", duration_s=1.0, overrides=SMALL_OV, movie_frames=0,
+                   faults="black:camera=1:at=0.5")  # fmt: skip
+    many = simulate("empty-floor", duration_s=1.0, overrides=SMALL_OV, movie_frames=0,
+                    faults=["black:camera=1:at=0.5"])  # fmt: skip
+    assert one.frames_sha256 == many.frames_sha256 and one.metrics["faults"]
+    with pytest.raises(ConfigError, match="simulate: faults: expected fault specs"):
+        simulate("empty-floor", duration_s=1.0, overrides=SMALL_OV, faults=5)

@@ -70,3 +70,11 @@ def test_numbers_in_exponent_form_are_numbers(tmp_path: Path) -> None:
 def test_yaml_errors_name_the_file_and_where(tmp_path: Path, text: str, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         load_scenario(_write(tmp_path, text))
+
+
+def test_numbers_read_as_toml_reads_them(tmp_path: Path) -> None:
+    from focusnav.sim.scenarios._yaml import read_yaml
+
+    got = read_yaml(tmp_path / "w.yaml", "a: -.5\nb: 010\nc: 1:30\nd: 0x10\ne: 1_000\nf: +2.5e3\n")
+    # YAML 1.1 would give a string, octal 8, base-60 90
+    assert got == {"a": -0.5, "b": 10, "c": "1:30", "d": 16, "e": 1000, "f": 2500.0}

@@ -340,6 +340,8 @@ def test_a_corrupt_part_file_is_named_and_its_episode_run_again(
     with pytest.raises(InputError, match=rf"corrupt or truncated.*{part.name}.*run the same sweep"):
         load_results(tmp_path)
     assert len(load_results(tmp_path, keys={eps[0].key, eps[2].key})) == 2
+    assert list(load_results(tmp_path, keys=eps[0].key)["key"]) == [eps[0].key]  # one key
+    assert len(load_results(tmp_path, keys=eps[0].key[:3])) == 0  # not a substring match
     for retry in (True, False):
         with open(part, "r+b") as fh:
             fh.truncate(100)

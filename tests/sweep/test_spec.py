@@ -170,3 +170,17 @@ def test_sweep_file_errors(tmp_path: Path) -> None:
     missing.write_text('scenarios = ["a"]\nseeds = "0"\n')
     with pytest.raises(ConfigError, match="missing required key 'duration_s'"):
         load_sweep_file(missing)
+
+
+def test_two_spellings_of_one_field_are_one_parameter() -> None:
+    a = SweepSpec(["doorway"], [0], 1.0, {"rig.focus": [[0.4, 1, 2]], "rig.height": [0.7]})
+    b = SweepSpec(["doorway"], [0], 1.0, {"rig.focus_m": [[0.4, 1, 2]], "rig.height_m": [0.7]})
+    assert a.params == b.params == (("rig.focus_m", ((0.4, 1, 2),)), ("rig.height_m", (0.7,)))
+    assert [e.key for e in a.episodes()] == [e.key for e in b.episodes()]
+    with pytest.raises(ConfigError, match=r"'rig\.focus' and 'rig\.focus_m' are the same field"):
+        SweepSpec(["doorway"], [0], 1.0, {"rig.focus": [[0.4, 1, 2]], "rig.focus_m": [[0.4, 1, 2]]})
+
+
+def test_a_single_value_is_one_override_not_its_letters() -> None:
+    s = SweepSpec(["doorway"], [0], 1.0, {"rig.height_m": 0.7, "world.floors[0].material": "tiles"})
+    assert s.params == (("rig.height_m", (0.7,)), ("world.floors[0].material", ("tiles",)))

@@ -141,6 +141,7 @@ def _open_source(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     from focusnav.io.calibration import load_calibration
+    from focusnav.io.camera import _is_file
     from focusnav.io.loop import (
         BagSink,
         JsonLinesSink,
@@ -180,12 +181,15 @@ def run(args: argparse.Namespace) -> int:
     sinks: list[Any] = []
     with source:
         for rep in cameras.focus_reports:
+            recording = _is_file(rep.device)  # no autofocus to switch off: not worth a line
+            if recording and rep.focus_requested is None:
+                continue
             af = "off" if rep.autofocus_off else "NOT switched off (driver refused)"
-            line = f"camera {rep.device!r}: autofocus {af}"
+            parts = [] if recording else [f"autofocus {af}"]
             if rep.focus_requested is not None:
                 took = "took" if rep.focus_took else "did NOT take"
-                line += f"; focus {rep.focus_requested:g} {took} (reads {rep.focus_read})"
-            print(f"focusnav live: {line}", file=sys.stderr)
+                parts.append(f"focus {rep.focus_requested:g} {took} (reads {rep.focus_read})")
+            print(f"focusnav live: camera {rep.device!r}: {'; '.join(parts)}", file=sys.stderr)
         pipeline = make_pipeline(
             n_cameras=source.n,
             calibration=calibration,

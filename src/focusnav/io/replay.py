@@ -92,7 +92,9 @@ def _missed_cycles(
     period after it (jitter is not a dropout), or, at the ``end`` of the bag, when the bag's
     clock reached it. Returns the times to step (up to the first beyond the frame timeout:
     by then the watchdog has judged the gap; later ones would only repeat its stop) and how
-    many cycles were missed in all.
+    many cycles were missed in all. A gap longer than the frame timeout always gets a step
+    just past the timeout (``_PAST_TIMEOUT_NS``), whatever the cycle phase: a log is judged
+    by "no stack for more than ``frame_timeout_s``", not by where a cycle happened to fall.
     """
     if next_ns <= last_ns:
         return [], 0
@@ -100,10 +102,18 @@ def _missed_cycles(
     count = span // cycle_ns if end else max(0, (2 * span - cycle_ns - 1) // (2 * cycle_ns))
     times: list[int] = []
     for k in range(1, int(count) + 1):
-        times.append(last_ns + k * cycle_ns)
         if k * cycle_ns > timeout_ns:
             break
+        times.append(last_ns + k * cycle_ns)
+    judge = timeout_ns + _PAST_TIMEOUT_NS
+    if span > judge:
+        times.append(last_ns + judge)
     return times, int(count)
+
+
+#: How far past the frame timeout a gap's judging step falls: beyond the rounding of
+#: epoch-scale stamps in float seconds (~0.2 us), well inside a cycle.
+_PAST_TIMEOUT_NS = 1_000_000
 
 
 def replay_bag(

@@ -23,6 +23,7 @@ latch.
 from __future__ import annotations
 
 import math
+import numbers
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -297,15 +298,14 @@ class SafetyMonitor:
         self._log.append(ev)
 
     def _clock(self, t: float) -> bool:
-        try:
-            tf = float(t)
-        except (TypeError, ValueError):
-            tf = math.nan
+        # a number, not text or a bool that float() would take
+        tf = float(t) if isinstance(t, numbers.Real) and not isinstance(t, bool) else math.nan
         if not math.isfinite(tf) or (self._last_t is not None and tf < self._last_t):
             self._latch(
                 self._last_t or 0.0,
                 "clock",
-                f"time {t!r} is non-finite or went backwards (last {self._last_t})",
+                f"time {t!r} is not a finite number of seconds, or went backwards "
+                f"(last {self._last_t})",
             )
             return False
         self._last_t = tf

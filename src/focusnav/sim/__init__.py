@@ -1,6 +1,7 @@
 """The simulator: worlds, the Nomad 150, people, scenarios, the closed loop and metrics.
 
-Public names: :class:`World`, :class:`WorldBuilder`, :func:`world_from_dict`,
+Public names: :class:`World`, :class:`WorldBuilder` (with :class:`PersonSpec`,
+:class:`CrowdSpec`, :class:`RingSpec` and :class:`Material`), :func:`world_from_dict`,
 :class:`Nomad150`, :class:`Scenario`, :func:`load_scenario`, :func:`list_scenarios`,
 :func:`simulate`, :class:`SimResult`, :func:`write_report`. The renderer lives in
 :mod:`focusnav.sim.render`, the sensor model in :mod:`focusnav.sim.sensor`.
@@ -10,12 +11,17 @@ from __future__ import annotations
 
 from typing import Any
 
+from focusnav.sim.primitives import Material
 from focusnav.sim.robot import Nomad150
 from focusnav.sim.scenarios import Scenario, list_scenarios, load_scenario
-from focusnav.sim.world import World, WorldBuilder, world_from_dict
+from focusnav.sim.world import CrowdSpec, PersonSpec, RingSpec, World, WorldBuilder, world_from_dict
 
 __all__ = [
+    "CrowdSpec",
+    "Material",
     "Nomad150",
+    "PersonSpec",
+    "RingSpec",
     "Scenario",
     "SimResult",
     "World",

@@ -149,7 +149,9 @@ def _build_faults(scenario: Scenario, faults: Any, rng: np.random.Generator) -> 
 
     if faults is None:
         faults = list(getattr(scenario, "faults", ()))
-    if isinstance(faults, Sequence) and not isinstance(faults, str):
+    if isinstance(faults, str):
+        faults = [faults]  # one spec, "black:camera=1:at=2", as --fault takes it
+    if isinstance(faults, Sequence):
         from focusnav.sim.sensor import SensorModel
 
         gains = SensorModel(**scenario.sensor).camera_gains(scenario.rig.n_cameras)
@@ -159,6 +161,14 @@ def _build_faults(scenario: Scenario, faults: Any, rng: np.random.Generator) -> 
             rng=rng,
             focus_m=scenario.rig.focus_m,
             gains=gains.tolist(),
+        )
+    if not all(
+        callable(getattr(faults, m, None))
+        for m in ("render_overrides", "apply", "observe", "summary")
+    ):
+        raise ConfigError(
+            "simulate: faults: expected fault specs (a string such as 'black:camera=1:at=2', "
+            f"or a list of them) or a fault injector, got {type(faults).__name__}"
         )
     return faults
 

@@ -191,6 +191,7 @@ class PersonSpec:
             _rect(self.area, f"{who}: area")
         if self.goal is not None:
             _point(self.goal, f"{who}: goal")
+        _material(self.material, "cloth")
 
 
 @dataclass(frozen=True)
@@ -208,6 +209,8 @@ class CrowdSpec:
     start_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if isinstance(self.mix, Mapping):  # {"herd": 0.3, ...}, as a world file writes it
+            object.__setattr__(self, "mix", tuple(self.mix.items()))
         _count(self.count, "crowd: count", minimum=0, maximum=MAX_CROWD)
         _rect(self.area, "crowd: area")
         if not self.mix:
@@ -400,10 +403,23 @@ class World:
 
 # --------------------------------------------------------------------------- builder
 def _material(m: Material | str | None, default: str) -> Material:
+    """A builder's material, checked as a world file's is (texture name, albedo in (0, 1],
+    contrast >= 0, scale > 0)."""
     if m is None:
         return Material(default)
     if isinstance(m, str):
-        return Material(m)
+        m = Material(m)
+    if not isinstance(m, Material):
+        raise ConfigError(f"material: expected a texture name or a Material, got {m!r}")
+    if m.texture not in TEXTURES:
+        raise ConfigError(
+            f"material: unknown texture {m.texture!r}{did_you_mean(str(m.texture), TEXTURES)}"
+        )
+    albedo = _num(m.albedo, "material: albedo", positive=True)
+    if albedo > 1:
+        raise ConfigError(f"material: albedo: expected a reflectance in (0, 1], got {albedo}")
+    _num(m.contrast, "material: contrast", nonneg=True)
+    _num(m.scale, "material: scale", positive=True)
     return m
 
 

@@ -329,6 +329,9 @@ def select_episodes(
         Main episodes are stored but none matches (the message lists the stored settings),
         or none is stored at all.
     """
+    from focusnav.sim.scenarios import canonical_key
+
+    overrides = {canonical_key(k): v for k, v in overrides.items()}  # as SweepSpec stores them
     by_label = {ex.key: ex for ex in EXPERIMENTS}
     keep = []
     for r in df.itertuples():

@@ -236,12 +236,28 @@ class SweepSpec:
                     "duration; use --duration (duration_s at the top of a sweep file), "
                     "not --set / [set]"
                 )
-            vals = tuple(_check_value(name, v) for v in values)
+            one = isinstance(values, str | bytes | Mapping) or not isinstance(values, Iterable)
+            given: Iterable[Any] = (values,) if one else values  # one value: a plain override
+            vals = tuple(_check_value(name, v) for v in given)
             if not vals:
                 raise ConfigError(f"sweep parameter {name!r}: expected at least one value")
             if len({json.dumps(_canonical(v)) for v in vals}) != len(vals):
                 raise ConfigError(f"sweep parameter {name!r}: repeated values {list(vals)!r}")
             plist.append((name, vals))
+        # one field, one parameter: rig.focus and rig.focus_m are the same episodes
+        from focusnav.sim.scenarios import canonical_key
+
+        named: dict[str, str] = {}
+        for i, (name, vals) in enumerate(plist):
+            full = canonical_key(name)
+            if full in named:
+                raise ConfigError(
+                    f"sweep parameters {named[full]!r} and {name!r} are the same field "
+                    f"({full!r}); give it once"
+                )
+            named[full] = name
+            plist[i] = (full, vals)
+        plist.sort(key=lambda kv: kv[0])
         if not _FN_RE.match(fn):
             raise ConfigError(f"sweep episode function: expected 'module:function', got {fn!r}")
         object.__setattr__(self, "scenarios", scen)

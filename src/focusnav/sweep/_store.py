@@ -288,6 +288,8 @@ def load_results(out: str | Path, *, keys: set[str] | None = None) -> pd.DataFra
         No result store at ``out``, or a part file that cannot be read (named, with what
         to do: rerun the sweep, which replaces it, or delete it).
     """
+    if isinstance(keys, str):
+        keys = {keys}  # one key, not its letters
     pd = require("pandas")
     pq = require("pyarrow.parquet")
     p = Path(out)

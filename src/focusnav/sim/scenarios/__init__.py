@@ -293,6 +293,19 @@ def _dataclass_key(section: str, key: str) -> str:
     )
 
 
+def canonical_key(key: str) -> str:
+    """The full field name of an override key: ``rig.focus`` -> ``rig.focus_m``,
+    ``rig.height`` -> ``rig.height_m``; other keys (and ones that name no single field,
+    which loading reports) as they are. Two spellings of one field are one sweep parameter."""
+    parts = key.split(".")
+    if len(parts) == 2 and parts[0] in ("rig", "robot", "sensor"):
+        try:
+            return f"{parts[0]}.{_dataclass_key(parts[0], parts[1])}"
+        except ConfigError:
+            return key
+    return key
+
+
 def apply_overrides(
     data: Mapping[str, Any], overrides: Mapping[str, Any], *, source: str = ""
 ) -> dict[str, Any]:
@@ -479,8 +492,8 @@ def check_start(world: World, robot: Nomad150, *, source: str = "") -> None:
         Naming ``source``, ``world.start`` and what the body overlaps (its name is the
         world file's key path unless the file named it).
     """
+    from focusnav.sim.metrics import CONTACT_M
     from focusnav.sim.primitives import Cylinder
-    from focusnav.sim.robot import body_overlaps
 
     pre = f"{source}: " if source else ""
     x, y, _ = world.start
@@ -491,13 +504,18 @@ def check_start(world: World, robot: Nomad150, *, source: str = "") -> None:
             z = world.floor_height(ps.x, ps.y)
             z = z if math.isfinite(z) else 0.0
             solids.append(Cylinder(ps.x, ps.y, ps.radius_m, z, z + ps.height_m, name=ps.name))
+    # a body within CONTACT_M of a primitive is touching it: the metrics would count a
+    # collision at the first cycle of a robot that never moved
+    lo, hi = base + robot.step_tolerance_m, base + robot.body_height_m  # as body_overlaps
     for p in solids:
-        if body_overlaps(p, x, y, base, robot):
-            gap = p.distance_xy(x, y)
+        gap = p.distance_xy(x, y)
+        if p.z1 > lo and p.z0 < hi and gap < robot.radius_m + CONTACT_M:
+            what = "overlaps" if gap < robot.radius_m else "touches"
             raise ConfigError(
                 f"{pre}world.start: the robot's body (radius {robot.radius_m:g} m) at "
-                f"({x:g}, {y:g}) overlaps {p.name or type(p).__name__!r} (its footprint is "
-                f"{gap:.3g} m from the centre); move the start or the obstacle"
+                f"({x:g}, {y:g}) {what} {p.name or type(p).__name__!r} (its footprint is "
+                f"{gap:.3g} m from the centre; a gap under {CONTACT_M * 1e3:g} mm counts as a "
+                "collision); move the start or the obstacle"
             )
 
 

@@ -3,8 +3,9 @@
 Two YAML habits that would turn a typo into a silently different world are refused or
 fixed here: a key given twice (YAML keeps the last one quietly; TOML refuses it) is an
 error naming both lines, and numbers in exponent form without a dot (``1e-3``), which
-YAML 1.1 reads as strings, are read as numbers. Timestamps stay strings, and aliases
-(``*name``), which let a small file expand exponentially, are refused.
+YAML 1.1 reads as strings, are read as numbers, and integers are decimal (``010`` is ten,
+not YAML 1.1's octal eight; ``1:30`` is text, not base 60), as in TOML. Timestamps stay
+strings, and aliases (``*name``), which let a small file expand exponentially, are refused.
 """
 
 from __future__ import annotations
@@ -18,11 +19,24 @@ from focusnav._util import ConfigError
 _FLOAT = re.compile(
     r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
     |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
     |[-+]?\.(?:inf|Inf|INF)
     |\.(?:nan|NaN|NAN))$""",
     re.X,
 )
+
+
+#: Integers as YAML 1.2 and TOML read them: decimal (``010`` is ten, not octal eight) or
+#: 0x/0o/0b with the prefix; YAML 1.1's base-60 ``1:30`` is text.
+_INT = re.compile(r"^(?:[-+]?[0-9][0-9_]*|0x[0-9a-fA-F_]+|0o[0-7_]+|0b[01_]+)$")
+
+
+def _int(text: str) -> int:
+    t = text.replace("_", "")
+    for prefix, base in (("0x", 16), ("0o", 8), ("0b", 2)):
+        if t.startswith(prefix):
+            return int(t[2:], base)
+    return int(t, 10)
 
 
 def _loader() -> type:
@@ -75,11 +89,15 @@ def _loader() -> type:
     }
     Loader.yaml_implicit_resolvers = resolvers
     Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
-    # dates and times stay text, as nothing in a world is one
+    # dates and times stay text, as nothing in a world is one; integers as YAML 1.2 reads them
+    drop = ("tag:yaml.org,2002:timestamp", "tag:yaml.org,2002:int")
     Loader.yaml_implicit_resolvers = {
-        k: [r for r in v if r[0] != "tag:yaml.org,2002:timestamp"]
-        for k, v in Loader.yaml_implicit_resolvers.items()
+        k: [r for r in v if r[0] not in drop] for k, v in Loader.yaml_implicit_resolvers.items()
     }
+    Loader.add_implicit_resolver("tag:yaml.org,2002:int", _INT, list("-+0123456789"))
+    Loader.add_constructor(
+        "tag:yaml.org,2002:int", lambda loader, node: _int(loader.construct_scalar(node))
+    )
     return Loader
 
 
