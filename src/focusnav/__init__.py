@@ -15,6 +15,7 @@ from focusnav.perception import (
     DepthMap,
     GainNormalisation,
     depth_map,
+    split_rgb,
 )
 from focusnav.rig import Rig, blur_diameter_m
 from focusnav.safety import SafetyConfig, SafetyMonitor
@@ -49,4 +50,5 @@ __all__ = [
     "list_scenarios",
     "load_scenario",
     "simulate",
+    "split_rgb",
 ]

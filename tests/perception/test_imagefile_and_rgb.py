@@ -91,3 +91,10 @@ def test_split_rgb_layout_and_errors():
         split_rgb(np.zeros((4, 5, 2), np.uint8), name="clip.png")
     with pytest.raises(InputError, match="expected an \\(H, W, 3\\) ndarray, got list"):
         split_rgb([[1, 2, 3]])
+
+
+def test_split_rgb_is_where_the_colour_frame_error_points():
+    # depth_map's colour-frame error names focusnav.split_rgb: it must exist there
+    import focusnav
+
+    assert focusnav.split_rgb is split_rgb

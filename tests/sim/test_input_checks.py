@@ -174,6 +174,7 @@ def test_rig_accepts_numpy_numbers() -> None:
         ("rig.height=true", "Rig.height_m: expected a positive number, got True"),
         ("rig.grid=[true,8]", "Rig.grid"),
         ("rig.width_px=16", "rig.width_px: 16 px in 8 grid columns leaves regions 2 px wide"),
+        ("rig.height_px=10", "rig.height_px: 10 px in 5 grid rows leaves regions 2 px tall"),
         ("rig.focus_m=[0.4,1]", "the closed loop needs >= 3 cameras"),
         ('sensor.interlace="false"', "SensorModel.interlace: expected true or false"),
         ('sensor.exposure_s="0.1"', "SensorModel.exposure_s: expected a number, got '0.1'"),

@@ -150,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
         from focusnav.io.calibration import check_footage_size, load_calibration
 
         cal = load_calibration(args.calibration)
-        check_footage_size(cal.size, images, what="the images")
+        check_footage_size(cal.size, images, what="the focal stack")
         norm = cal.normalisation
     try:
         dm = depth_map(images, grid=grid, measure=args.measure, normalisation=norm, **options)

@@ -42,7 +42,12 @@ def register(subparsers: Any) -> None:
         help="moment of the episode for the people (default 0; they walk there at the "
         "simulator's rate, with a progress bar)",
     )
-    p.add_argument("--pose", metavar="X,Y,YAW_DEG", help="robot pose (default: the start pose)")
+    p.add_argument(
+        "--pose",
+        metavar="X,Y,YAW_DEG",
+        help="robot pose in m, m, degrees (default: the start pose); a negative X needs the "
+        "= form: --pose=-1,0.5,90",
+    )
     p.add_argument("--seed", type=int, default=0, metavar="N", help="episode seed (default 0)")
     p.add_argument(
         "--set",

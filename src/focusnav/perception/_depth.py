@@ -250,7 +250,14 @@ def check_images(images: Any) -> list[NDArray[Any]]:
         for i, im in enumerate(images):
             a = im if isinstance(im, np.ndarray) else np.asarray(im)
             if a.ndim != 2:
-                raise InputError(f"images[{i}]: expected a 2-D image, got shape {a.shape}")
+                hint = ""
+                if a.ndim == 3 and a.shape[-1] in (3, 4):
+                    hint = (
+                        " (an (H, W, channels) colour frame: give one grey image per camera, "
+                        "or split a frame holding the cameras in R, G, B with "
+                        "focusnav.split_rgb)"
+                    )
+                raise InputError(f"images[{i}]: expected a 2-D image, got shape {a.shape}{hint}")
             _check_dtype(f"images[{i}]", a.dtype)
             stack.append(a)
     if len(stack) < 2:

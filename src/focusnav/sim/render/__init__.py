@@ -1,8 +1,8 @@
 """Rendering of defocused camera images (DESIGN §5).
 
-Public names: :class:`Renderer`, :class:`RenderResult`, :func:`reference_render`
-(thin-lens aperture-sampled ray tracing, slow, for validation), and the defocus building
-blocks :func:`disc_kernel`, :func:`defocus`, :func:`defocus_reference_layered`,
+Public names: :class:`Renderer`, :class:`RenderResult`, :data:`MAX_BLUR_PX` (the blur cap),
+:func:`reference_render` (thin-lens aperture-sampled ray tracing, slow, for validation), and
+the defocus building blocks :func:`disc_kernel`, :func:`defocus`, :func:`defocus_reference_layered`,
 :class:`DefocusOptics`.
 """
 
@@ -13,9 +13,11 @@ from focusnav.sim.render._defocus import (
     disc_kernel,
     plan_layers,
 )
-from focusnav.sim.render._renderer import Renderer, RenderResult
+from focusnav.sim.render._reference import reference_render
+from focusnav.sim.render._renderer import MAX_BLUR_PX, Renderer, RenderResult
 
 __all__ = [
+    "MAX_BLUR_PX",
     "DefocusOptics",
     "RenderResult",
     "Renderer",
@@ -23,4 +25,5 @@ __all__ = [
     "defocus_reference_layered",
     "disc_kernel",
     "plan_layers",
+    "reference_render",
 ]

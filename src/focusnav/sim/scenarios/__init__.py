@@ -400,15 +400,15 @@ def _check_rig_for_loop(rig: Rig, pre: str) -> None:
             f"{list(rig.focus_m)}"
         )
     rows, cols = rig.grid
-    for name, px, n, what in (
-        ("height_px", rig.height_px, rows, "rows"),
-        ("width_px", rig.width_px, cols, "columns"),
+    for name, px, n, what, extent in (
+        ("height_px", rig.height_px, rows, "rows", "tall"),
+        ("width_px", rig.width_px, cols, "columns", "wide"),
     ):
         smallest = min((i + 1) * px // n - i * px // n for i in range(n))
         if smallest < _MIN_REGION_PX:
             raise ConfigError(
                 f"{pre}rig.{name}: {px} px in {n} grid {what} leaves regions {smallest} px "
-                f"wide; focusnav.depth_map needs >= {_MIN_REGION_PX} px (at least "
+                f"{extent}; focusnav.depth_map needs >= {_MIN_REGION_PX} px (at least "
                 f"{_MIN_REGION_PX * n} px, or fewer grid {what} via rig.grid)"
             )
 
