@@ -189,4 +189,4 @@ def test_depth_cli_takes_the_calibration(
         cv2.imwrite(small[-1], dim[0][k][::2, ::2])
     assert main(["depth", *small, "--calibration", str(path)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("focusnav: error:") and "the images" in err
+    assert err.startswith("focusnav: error:") and "the focal stack is 160x90 px" in err

@@ -42,6 +42,10 @@ def test_local_workers_ignore_sigint_and_the_client_keeps_its_handler() -> None:
     assert signal.getsignal(signal.SIGINT) is before
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_on_a_dask_sweep_prints_no_traceback(tmp_path: Path) -> None:
     """SIGINT to the whole process group (what Ctrl-C does) mid-sweep."""
     out = tmp_path / "s"
@@ -51,6 +55,9 @@ def test_ctrl_c_on_a_dask_sweep_prints_no_traceback(tmp_path: Path) -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "focusnav", *args],
         start_new_session=True,
+        # as from a terminal: a test run in the background (``pytest &`` from a script)
+        # inherits SIGINT ignored, and Python then installs no KeyboardInterrupt handler
+        preexec_fn=_default_sigint,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
