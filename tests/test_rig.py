@@ -357,3 +357,18 @@ def test_cli_bad_values_exit_2_naming_the_option(
     err = capsys.readouterr().err
     assert err.startswith(f"focusnav: error: {option}:")
     assert "Traceback" not in err
+
+
+def test_cli_a_misspelt_option_gets_its_commands_usage_and_the_closest_option(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["rig", "--heigth", "0.7"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: focusnav rig ")  # the sub-command's usage, not the top's
+    assert "focusnav rig: error: unrecognized arguments: --heigth 0.7" in err
+    assert "did you mean --height?" in err
+    assert main(["rig", "--zzz"]) == 2
+    err = capsys.readouterr().err
+    assert "unrecognized arguments: --zzz" in err and "did you mean" not in err
+    assert main(["--zzz"]) == 2
+    assert capsys.readouterr().err.startswith("usage: focusnav [-h]")

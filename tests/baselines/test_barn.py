@@ -197,7 +197,7 @@ def test_cli_barn_json(capsys: pytest.CaptureFixture[str], worlds: list[barn.Bar
         ]
     )
     out = json.loads(capsys.readouterr().out)
-    assert rc == 0
+    assert rc == (1 if out["collision_rate"] > 0 or out["fall_rate"] > 0 else 0)  # harm is 1
     for key in ("success_rate", "collision_rate", "timeout_rate", "mean_score", "worlds"):
         assert key in out
     assert [r["world"] for r in out["worlds"]] == [0, 1]
@@ -264,3 +264,8 @@ def test_summary_merges_results_of_separate_runs() -> None:
     assert s["mean_score_normalised"] == pytest.approx(0.15)
     assert s["mean_time_s"] == pytest.approx(190.0)
     assert barn.summary([])["n_worlds"] == 0
+    # the saved worlds/world_<i>.json objects as they are
+    saved = [{"settings": {"sensor": "ideal"}, "result": r} for r in half_a + half_b]
+    assert barn.summary(saved) == s
+    with pytest.raises(InputError, match=r"rows\[0\]: expected a world's result"):
+        barn.summary([{"settings": {}}])

@@ -378,6 +378,10 @@ def test_grid_is_fixed_until_reset() -> None:
         ({"corridor": "middel"}, "corridor.*did you mean 'middle'"),
         ({"corridor": np.ones((2, 2, 2), dtype=bool)}, "corridor"),
         ({"corridor": [0, 1]}, "corridor"),
+        (
+            {"corridor": np.ones((4, 8), dtype=bool), "grid": (5, 8)},
+            r"corridor: a mask of shape \(4, 8\) does not fit grid \(5, 8\)",
+        ),
         ({"dropoff_far_cells": -1}, "dropoff_far_cells"),
         ({"grid": (5, 0)}, "grid"),
     ],

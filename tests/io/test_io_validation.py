@@ -40,9 +40,11 @@ def write_bag(
     offsets_s: Sequence[float] = (0.0, 0.0015, 0.003),
     skip: Sequence[tuple[int, int]] = (),
     corrupt: Sequence[tuple[int, int]] = (),
+    cut: Sequence[tuple[int, int]] = (),
 ) -> Path:
     """Image messages of stack i, camera k at ``times_s[i] + offsets_s[k]``; ``skip`` lists
-    (i, k) not written, ``corrupt`` (i, k) written with a truncated buffer."""
+    (i, k) not written, ``corrupt`` (i, k) written with a truncated buffer, ``cut`` (i, k)
+    written as a message whose serialised bytes are cut short (it does not deserialise)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -70,7 +72,8 @@ def write_bag(
                     step=w,
                     data=np.ascontiguousarray(data),
                 )
-                msgs.append((st + 1_000_000, conns[k], ts.serialize_cdr(msg, msg.__msgtype__)))
+                raw = ts.serialize_cdr(msg, msg.__msgtype__)
+                msgs.append((st + 1_000_000, conns[k], raw[:60] if (i, k) in cut else raw))
         for log, conn, data in sorted(msgs, key=lambda m: m[0]):
             writer.write(conn, log, data)
     return path
@@ -186,6 +189,23 @@ def test_replay_one_corrupt_frame_is_a_sensor_fault_and_the_summary_is_written(
     s = summary(tmp_path / "out")
     assert s["stacks"] == 12 and len(s["bad_frames"]) == 1 and len(s["rows"]) == 12
     assert s["rows"][6]["state"] == "fault" and s["rows"][5]["state"] != "fault"
+
+
+def test_replay_a_message_that_does_not_deserialise_is_a_bad_frame_of_its_camera(
+    tmp_path: Path, stacks: list[np.ndarray], no_self_test: Path, capsys: pytest.CaptureFixture
+) -> None:
+    bag = write_bag(tmp_path / "cut", stacks, times_s=[0.25 * i for i in range(12)], cut=[(6, 2)])
+    code = replay(bag, tmp_path / "out", "--safety", str(no_self_test))
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert "bad frame: /cam/far/image_raw: cannot deserialise the message at log time" in err
+    assert "bad_input: images[2]" in err  # the camera whose message was cut
+    s = summary(tmp_path / "out")
+    assert len(s["bad_frames"]) == 1 and s["stacks"] == 12  # 11 stacks and the bad frame
+    states = [r["state"] for r in s["rows"]]
+    first = states.index("fault")
+    assert "fault" not in states[:first] and all(x == "fault" for x in states[first:])
+    assert s["rows"][first]["stamp_ns"] >= s["rows"][first - 1]["stamp_ns"]
 
 
 def test_replay_bad_input_removes_only_the_output_it_created(
@@ -380,7 +400,7 @@ def test_calibrate_refuses_gains_a_uniform_floor_does_not_determine(
     assert main(["calibrate", glob, "--n", "3", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "gain normalisation: camera 1's block brightness correlates only" in err
-    assert "no gain fit" in err and not out.exists()
+    assert "--no-gain" in err and not out.exists()
 
 
 def test_calibrate_checks_out_and_slop_before_the_work(

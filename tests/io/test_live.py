@@ -232,7 +232,8 @@ def test_live_cli_sweep_reports_motion(
     assert code == 0, captured.err
     lines = [json.loads(x) for x in captured.out.splitlines()]
     assert len(lines[0]["motion_px"]) == 2 and max(lines[0]["motion_px"]) < 1.0
-    assert "the sweep did not vary focus" in captured.err  # a file takes no focus setting
+    # a recorded sweep has its focus steps in its frames: no warning that focus never took
+    assert "did not vary focus" not in captured.err
 
 
 def test_live_cli_no_camera_one_line(capsys: pytest.CaptureFixture[str]) -> None:

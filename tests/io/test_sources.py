@@ -126,6 +126,23 @@ def test_frame_shift_px_analytic() -> None:
     assert math.hypot(dx, dy) < 0.1
 
 
+@pytest.mark.parametrize(("shift", "radius"), [((0, 0), 9), ((2, -3), 9), ((2, -3), 12)])
+def test_frame_shift_px_between_very_different_focus(shift: tuple[int, int], radius: int) -> None:
+    # a disc blur's response turns negative past its first zero, reversing the phase in
+    # rings of frequencies: whitened phase correlation alone then finds a noise peak
+    rng = np.random.default_rng(1)
+    scene = texture(rng, (480, 640)).astype(np.float32)
+    yy, xx = np.mgrid[:480, :640]
+    yy, xx = np.minimum(yy, 480 - yy), np.minimum(xx, 640 - xx)
+    disc = (xx**2 + yy**2 <= radius**2).astype(np.float32)  # centred on pixel (0, 0)
+    near = np.fft.irfft2(np.fft.rfft2(scene) * np.fft.rfft2(disc / disc.sum()), s=scene.shape)
+    far = np.roll(scene, shift, axis=(0, 1))
+    near = (near + rng.normal(0, 2.0, near.shape)).astype(np.float32)
+    far = far + rng.normal(0, 2.0, far.shape).astype(np.float32)
+    dx, dy = frame_shift_px(near, far)
+    assert dx == pytest.approx(shift[1], abs=0.3) and dy == pytest.approx(shift[0], abs=0.3)
+
+
 def test_sweep_of_real_focal_stack(tmp_path: Path) -> None:
     near, medium, far = keyboard(["32", "16", "01"])
     write_video(tmp_path / "sweep.avi", [near, medium, far] * 3, fps=30.0)

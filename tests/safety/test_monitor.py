@@ -129,6 +129,12 @@ def test_unsynchronised_stack(rng) -> None:
     # inside the slop is fine
     m2 = monitor()
     assert cycle(m2, 0.0, frames(rng), stamps=[0.0, -0.015, 0.0]).state == "ok"
+    # exactly the slop (20 ms, inexact in binary) is not more than the slop
+    m3 = monitor()
+    assert cycle(m3, 1.77, frames(rng), stamps=[1.75, 1.77, 1.75]).state == "ok"
+    m4 = monitor()
+    d = cycle(m4, 1.77, frames(rng), stamps=[1.75, 1.7701, 1.75])
+    assert kinds(d) == ["desync"]
 
 
 def test_black_frame(rng) -> None:

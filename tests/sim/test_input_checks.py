@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -121,6 +122,24 @@ def test_report_without_movie_removes_a_previous_gif(
     assert not (out / "run.gif").exists()
     assert (out / "notes.txt").read_text() == "mine"  # never anything else
     assert (out / "metrics.json").is_file()
+
+
+def test_a_report_without_moments_lists_no_strip_and_removes_a_previous_one(
+    tmp_path: Path,
+) -> None:
+    # what an interrupted run that captured no moment yet gives write_report
+    from focusnav import simulate
+    from focusnav.sim.report import write_report
+
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "strip.png").write_bytes(b"old")
+    import dataclasses
+
+    result = simulate("doorway", duration_s=0.5, overrides=SMALL_OV)
+    files = write_report(dataclasses.replace(result, snapshots=[]), out, movie=False)
+    assert "strip" not in files and not (out / "strip.png").exists()
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "topdown.png"]
 
 
 def test_render_removes_stale_camera_files_only(
@@ -443,3 +462,21 @@ def test_simulate_takes_one_fault_spec_as_a_string() -> None:
     assert one.frames_sha256 == many.frames_sha256 and one.metrics["faults"]
     with pytest.raises(ConfigError, match="simulate: faults: expected fault specs"):
         simulate("empty-floor", duration_s=1.0, overrides=SMALL_OV, faults=5)
+
+
+@pytest.mark.parametrize(
+    ("setting", "msg"),
+    [
+        ("world.obstacles[9].heigth=0.9", "world.obstacles[9].heigth: unknown key; did you mean"),
+        ("world.obstacles[9].height=-5", "world.obstacles[9].height: expected a positive number"),
+    ],
+)
+def test_a_disabled_obstacle_is_checked_too(setting: str, msg: str) -> None:
+    # hallway-lounge's obstacle 9 is disabled: a sweep over it would change nothing
+    from focusnav.sim.scenarios import load_scenario
+
+    names = [o.name for o in load_scenario("hallway-lounge").world.obstacles]
+    assert not any(n.startswith("high table") for n in names)
+    key, value = setting.split("=")
+    with pytest.raises(ConfigError, match=re.escape(msg)):
+        load_scenario("hallway-lounge", overrides={key: float(value)})

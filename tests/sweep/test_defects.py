@@ -443,3 +443,29 @@ def test_execute_episode_of_a_file_scenario_records_its_digest(tmp_path: Path) -
     ep = next(SweepSpec([str(f)], [0], 1.0, fn=SYNTH).episodes())
     rec = execute_episode(ep)
     assert rec["status"] == "ok" and len(rec["scenario_sha256"]) == 64
+
+
+# ------------------------------------------------------------ no empty store left behind
+def test_a_sweep_that_cannot_start_leaves_no_empty_result_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import contextlib
+
+    import focusnav.sweep._run as run_mod
+
+    @contextlib.contextmanager
+    def no_cluster(*args: object, **kwargs: object):  # type: ignore[no-untyped-def]
+        raise ConfigError("--scheduler tcp://127.0.0.1:1: cannot connect (test)")
+        yield
+
+    monkeypatch.setattr(run_mod, "cluster", no_cluster)
+    spec = SweepSpec(["doorway"], [0, 1], 1.0, fn=SYNTH)
+    out = tmp_path / "new"
+    with pytest.raises(ConfigError, match="cannot connect"):
+        run_sweep(spec, out=out, progress=False)
+    assert not out.exists()
+    # a store that holds results is kept as it is
+    run_sweep(SweepSpec(["doorway"], [0], 1.0, fn=SYNTH), out=out, serial=True, progress=False)
+    with pytest.raises(ConfigError, match="cannot connect"):
+        run_sweep(spec, out=out, progress=False)
+    assert len(load_results(out)) == 1

@@ -35,7 +35,9 @@ def register(sub: Any) -> None:
         description=(
             "Run the BARN protocol (start (-2.25, 3) facing +y, goal 10 m ahead, success "
             "within 1 m without collision inside the time limit) in each world with the "
-            "goal-seeking controller on the chosen sensor, and score it."
+            "goal-seeking controller on the chosen sensor, and score it. Exit code: 0 "
+            "no collision or fall in any world (timeouts included); 1 a collision or a fall "
+            "in some world; 2 bad input."
         ),
     )
     p.add_argument(
@@ -92,9 +94,16 @@ def _rig(resolution: str | None) -> Any:
     if not m:
         raise InputError(f"--resolution: expected WxH like 320x240, got {resolution!r}")
     try:
-        return Rig(width_px=int(m.group(1)), height_px=int(m.group(2)))
+        rig = Rig(width_px=int(m.group(1)), height_px=int(m.group(2)))
     except ValueError as exc:
         raise ConfigError(f"--resolution: {exc}") from None
+    from focusnav.sim.scenarios import _check_rig_for_loop
+
+    try:
+        _check_rig_for_loop(rig, "")
+    except ConfigError as exc:
+        raise ConfigError(f"--resolution {resolution}: {exc}") from None
+    return rig
 
 
 def _plot(result: dict[str, Any], world: Any, path: Path) -> None:
@@ -241,9 +250,11 @@ def run(args: argparse.Namespace) -> int:
     result = summarise(rows)
     if out_dir is not None:
         _write_atomic(out_dir / "results.json", json.dumps(result, indent=2) + "\n")
+    # as for sim: harm (a collision or a fall in any world) is exit 1; a timeout is not
+    harm = 1 if (result["collision_rate"] > 0 or result["fall_rate"] > 0) else 0
     if args.json:
         print(json.dumps(result))
-        return 0
+        return harm
     print(
         f"{'world':>5} {'status':>9} {'time_s':>8} {'score':>6} {'score_norm':>10} {'escapes':>7}"
     )
@@ -260,4 +271,4 @@ def run(args: argparse.Namespace) -> int:
     )
     if out_dir is not None:
         print(f"report: {out_dir / 'results.json'}")
-    return 0
+    return harm

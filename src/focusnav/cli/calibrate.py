@@ -152,6 +152,10 @@ def run(args: argparse.Namespace) -> int:
     check_measure(args.measure)
     if args.max_frames < 1:
         raise InputError(f"--max-frames: expected >= 1, got {args.max_frames}")
+    if not args.min_margin >= 1:  # also NaN
+        raise InputError(f"--min-margin: expected a ratio >= 1, got {args.min_margin!r}")
+    if not 0 <= args.min_stability <= 1:
+        raise InputError(f"--min-stability: expected a fraction 0..1, got {args.min_stability!r}")
     grid = _grid(args.grid)
     stacks = []
     with open_source(args) as src:

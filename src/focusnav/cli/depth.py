@@ -152,6 +152,12 @@ def run(args: argparse.Namespace) -> int:
         cal = load_calibration(args.calibration)
         check_footage_size(cal.size, images, what="the focal stack")
         norm = cal.normalisation
+    if norm is not None and norm.n_cameras != len(images):
+        opt = "--calibration" if args.calibration else "--normalisation"
+        raise InputError(
+            f"{opt} {args.calibration or args.normalisation!r}: made for {norm.n_cameras} "
+            f"cameras, got {len(images)} images"
+        )
     try:
         dm = depth_map(images, grid=grid, measure=args.measure, normalisation=norm, **options)
     except InputError as exc:

@@ -217,7 +217,12 @@ def run(args: argparse.Namespace) -> int:
         finally:
             for sink in sinks:
                 sink.close()
-    if args.sweep is not None and source.focus_took and not any(source.focus_took):
+    if (
+        args.sweep is not None
+        and not _is_file(args.sweep)  # a recorded sweep has its focus steps in the frames
+        and source.focus_took
+        and not any(source.focus_took)
+    ):
         print(
             f"focusnav live: warning: the focus setting never took on {args.sweep!r}: "
             "the sweep did not vary focus",

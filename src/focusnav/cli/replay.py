@@ -32,7 +32,7 @@ Exit code: 0 replayed, 1 the safety layer latched a fault during the replay, 2 b
 
 EPILOG = """\
 examples:
-  focusnav replay run.bag --image-topics /cam/near,/cam/medium,/cam/far --out run_focusnav
+  focusnav replay run.mcap --image-topics /cam/near,/cam/medium,/cam/far --out run_focusnav
   focusnav replay run.mcap --image-topics /a,/b,/c --out out --calibration rig.toml --json"""
 
 

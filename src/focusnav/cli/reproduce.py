@@ -89,6 +89,13 @@ def run(args: argparse.Namespace) -> int:
             "reproduce: missing --hours H (needed to run episodes; --report-only and "
             "--pictures-only work from the stored results)"
         )
+    if args.hours is not None and (args.report_only or args.pictures_only):
+        flag = "--report-only" if args.report_only else "--pictures-only"
+        print(
+            f"focusnav reproduce: note: --hours is not used with {flag}: the report covers "
+            "every stored episode of these settings",
+            file=sys.stderr,
+        )
     for name in ("dropoff_seeds", "pictures"):
         if getattr(args, name) < 0:
             raise ConfigError(

@@ -39,7 +39,8 @@ def register(subparsers: Any) -> None:
             "crossover distances, the floor's axial depth per depth-map row, the label and "
             "margin a bare textured floor should get there, and the camera heights and "
             "pitches that give the paper's pattern (far rows above two medium rows). "
-            "Defaults: the paper's rig (DESIGN section 4)."
+            "Defaults: the paper's rig (12 mm lenses at f/1.4 focused at 0.4, 1 and 2 m, "
+            "0.82 m high, pitched 35 degrees down)."
         ),
     )
     p.add_argument(

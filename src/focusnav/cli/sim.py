@@ -24,7 +24,7 @@ The report folder gets metrics.json, topdown.png (path and events), strip.png (c
 images and depth maps at a few moments) and run.gif.
 
 Exit code: 0 no collision, contact or fall; 1 the robot collided, touched a person or
-fell; 2 bad input."""
+fell; 2 bad input; 130 interrupted (Ctrl-C: the report covers the part that ran)."""
 
 EPILOG = """\
 examples:

@@ -166,7 +166,9 @@ def run(args: argparse.Namespace) -> int:
         )
         for f in failures[:20]:
             print(
-                f"  failed: {f['scenario']} seed={f['seed']} {f['params']}: {f['error']}",
+                f"  failed: {f['scenario']} seed={f['seed']}"
+                + (f" {f['params']}" if f["params"] else "")
+                + f": {f['error']}",
                 file=sys.stderr,
             )
         if len(failures) > 20:

@@ -234,6 +234,13 @@ class PaperController:
                     f"got {grid!r}"
                 )
             self._grid_option = (int(g[0]), int(g[1]))
+            spec = self._corridor_spec
+            if not isinstance(spec, str) and spec.shape not in (g[1:], tuple(g)):
+                raise ConfigError(
+                    f"PaperController corridor: a mask of shape {spec.shape} does not fit "
+                    f"grid {tuple(int(x) for x in g)}; expected shape ({g[1]},) or "
+                    f"({g[0]}, {g[1]})"
+                )
         self.reset()
 
     # ------------------------------------------------------------------ state

@@ -256,6 +256,11 @@ def _open_reader(path: Path) -> _Reader:
 
     if not path.exists():
         raise InputError(f"bag: no such file or directory {str(path)!r}")
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        raise InputError(
+            f"bag {str(path)!r}: a folder without metadata.yaml is not a rosbag2 bag; give "
+            "the bag folder (holding metadata.yaml) or a bare .mcap/.db3 file"
+        )
     try:
         reader = AnyReader([path], default_typestore=_typestore())
         reader.open()
@@ -369,10 +374,14 @@ class BagSource(FrameSource):
         While it runs, :attr:`latest_ns` and :attr:`latest_log_ns` follow the newest stamp
         and log time of any image message read (paired or not): the bag's own clock.
 
+        A message that does not deserialise (a damaged chunk) comes as a :class:`BadStack`
+        of its own, at the bag's clock, with that camera's frame an
+        :class:`UndecodableFrame`.
+
         Raises
         ------
         InputError
-            Unsupported message type or encoding, undeserialisable messages, zero stamps.
+            Unsupported message type or encoding, zero stamps.
         """
         if self._opened is None:
             raise InputError(f"bag {str(self.path)!r}: the source is closed")
@@ -385,9 +394,16 @@ class BagSource(FrameSource):
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
             except Exception as exc:
-                raise InputError(
-                    f"{conn.topic}: cannot deserialise the message at log time {log_ns} ns: {exc}"
-                ) from None
+                # a corrupt message (a damaged chunk, a recorder bug) is one bad frame of
+                # its camera, as an undecodable image is: the replay carries on
+                yield self._undeserialisable(
+                    k,
+                    int(log_ns),
+                    index,
+                    f"{conn.topic}: cannot deserialise the message at log time {log_ns} ns: {exc}",
+                )
+                index += 1
+                continue
             if self.stamp == "header":
                 st_ns = _ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
                 if st_ns == 0:
@@ -407,6 +423,24 @@ class BagSource(FrameSource):
         self.dropped = sum(self._pairer.dropped)
         for line in self._pairer.drop_notes:
             self.note(line)
+
+    def _undeserialisable(self, k: int, log_ns: int, index: int, problem: str) -> BadStack:
+        """Camera ``k``'s message that does not deserialise, as a :class:`BadStack`.
+
+        It has no readable header, so it is placed at the bag's clock: the newest stamp read
+        so far (its log time when it comes first, or when pairing by log time). The other
+        cameras' slots hold a 1x1 stand-in, so the safety monitor names camera ``k``.
+        """
+        self.latest_log_ns = (
+            log_ns if self.latest_log_ns is None else max(self.latest_log_ns, log_ns)
+        )
+        st = log_ns if self.stamp == "log" or self.latest_ns is None else self.latest_ns
+        n = len(self.topics)
+        frames: list[Any] = [np.zeros((1, 1), np.uint8) for _ in range(n)]
+        frames[k] = UndecodableFrame(problem)
+        return BadStack(
+            index, frames, np.full(n, st, np.int64), np.full(n, log_ns, np.int64), [problem]
+        )
 
     def _stack(self, group: tuple[tuple[float, Any], ...], index: int) -> Stack | BadStack:
         stamps_ns = np.array([item[0] for _, item in group], dtype=np.int64)

@@ -300,7 +300,10 @@ def calibrate_floor(
         try:
             norm = GainNormalisation.fit(frames, min_correlation=min_gain_correlation)
         except InputError as exc:
-            raise InputError(f"gain normalisation: {exc} (or calibrate with no gain fit)") from None
+            raise InputError(
+                f"gain normalisation: {exc} (or calibrate without a gain fit: "
+                "focusnav calibrate --no-gain, fit_gain=False)"
+            ) from None
     opts = dict(depth_options or {})
     maps = [depth_map(f, grid=grid, measure=measure, normalisation=norm, **opts) for f in frames]
     labels = np.stack([np.asarray(m.labels) for m in maps]).astype(np.int16)  # (k, rows, cols)

@@ -81,6 +81,21 @@ def _is_file(device: Device) -> bool:
     return Path(device).is_file() or ("%" in device and Path(device).parent.is_dir())
 
 
+_VIDEO_SUFFIXES = frozenset(
+    (".avi", ".mp4", ".mkv", ".mov", ".webm", ".mpg", ".mpeg", ".m4v", ".wmv", ".flv", ".ts")
+)
+
+
+def _missing_file(device: Device) -> bool:
+    """A device named like a video file that does not exist (not a camera, URL or pipeline)."""
+    if not isinstance(device, str) or "://" in device or "!" in device:
+        return False
+    from pathlib import Path
+
+    p = Path(device)
+    return p.suffix.lower() in _VIDEO_SUFFIXES and not p.exists()
+
+
 def _set_focus(cap: Any, value: float) -> tuple[float | None, bool]:
     import cv2
 
@@ -173,6 +188,8 @@ class CameraSource(FrameSource):
             cap = cv2.VideoCapture(device)
             if not cap.isOpened():
                 self.close()
+                if _missing_file(device):
+                    raise NoCameraError(f"{device!r}: no such video file")
                 raise NoCameraError(f"no camera at device {device!r} (OpenCV could not open it)")
             self._caps.append(cap)
             if size is not None:

@@ -118,7 +118,8 @@ def make_pipeline(
     if rig.n_cameras != n_cameras:
         raise ConfigError(
             f"the source delivers {n_cameras} images per stack, but the rig has "
-            f"{rig.n_cameras} cameras (focus_m={rig.focus_m})"
+            f"{rig.n_cameras} cameras (focus_m={rig.focus_m}); give one image source per "
+            "camera, nearest focus first (--image-topics, --cameras)"
         )
     g = tuple(grid) if grid is not None else (cal.grid if cal is not None else rig.grid)
     grid2 = (int(g[0]), int(g[1]))

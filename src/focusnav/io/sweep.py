@@ -47,13 +47,23 @@ def _prepare(image: np.ndarray, factor: int) -> np.ndarray:
     return np.asarray(a * window)
 
 
+#: Standard deviation, cycles per pixel, of the Gaussian low-pass on the whitened
+#: cross-power spectrum. A disc blur's transfer function turns negative past its first
+#: zero (1.22 / c cycles per pixel for a c px disc), which flips the phase of whole rings of
+#: frequencies between two focus positions; whitened, those rings and the noise weigh as
+#: much as the low frequencies and can move the peak far from the true shift (132 px on a
+#: still three-camera stack). 0.02 keeps the weight low past the first zero for blur
+#: differences up to a ~25 px disc (the paper's near camera blurs a far scene by ~19 px);
+#: a narrower low-pass would widen the peak and bias real shifts towards zero.
+LOWPASS_CYCLES_PER_PX = 0.02
+
+
 def _subpixel(left: float, centre: float, right: float) -> float:
-    # Foroosh et al. (2002): a pure phase-correlation peak is a Dirichlet kernel, whose
-    # side-lobe ratio gives the fractional shift. (OpenCV's weighted centroid is biased
-    # by up to ~0.5 px towards the larger neighbour on windowed images.)
-    if right >= left:
-        return right / (right + centre) if right + centre > 0 else 0.0
-    return -left / (left + centre) if left + centre > 0 else 0.0
+    # The low-passed peak is a Gaussian: a parabola through the logarithms of the peak
+    # and its neighbours is exact for it.
+    lo, c, hi = (math.log(max(v, 1e-300)) for v in (left, centre, right))
+    d = lo - 2.0 * c + hi
+    return 0.5 * (lo - hi) / d if d < 0 else 0.0
 
 
 def frame_shift_px(a: np.ndarray, b: np.ndarray, *, max_side: int = 640) -> tuple[float, float]:
@@ -61,11 +71,14 @@ def frame_shift_px(a: np.ndarray, b: np.ndarray, *, max_side: int = 640) -> tupl
 
     Both images are made zero-mean and unit-variance first (so a gain or exposure change
     between focus positions does not read as motion) and Hann-windowed against edge
-    effects; the peak of the normalised cross-power spectrum's inverse gives the integer
-    shift, its side lobes the fraction. Large images are reduced by an integer factor so
-    that the longer side is at most ``max_side`` pixels; the shift is scaled back to
-    full-resolution pixels. Accurate to ~0.1 px on textured frames; the defocus differences
-    between focus positions (symmetric blur) leave the phase unchanged.
+    effects. The normalised cross-power spectrum is weighted by a Gaussian low-pass
+    (:data:`LOWPASS_CYCLES_PER_PX`): the defocus differences between focus positions reverse
+    the phase at high frequencies, never at low ones. The peak of its inverse gives the
+    integer shift, a Gaussian fit through the peak's neighbours the fraction. Large images
+    are reduced by an integer factor so that the longer side is at most ``max_side``
+    pixels; the shift is scaled back to full-resolution pixels. Accurate to ~0.05 px on
+    textured frames, also between a sharp frame and one blurred by a disc of up to ~25 px
+    (beyond that the reported shift can be wrong by several pixels).
 
     Parameters
     ----------
@@ -88,6 +101,9 @@ def frame_shift_px(a: np.ndarray, b: np.ndarray, *, max_side: int = 640) -> tupl
     h, w = pa.shape
     cross = np.fft.rfft2(pb) * np.conj(np.fft.rfft2(pa))
     cross /= np.maximum(np.abs(cross), 1e-12)
+    fy = np.fft.fftfreq(h)[:, None]
+    fx = np.fft.rfftfreq(w)[None, :]
+    cross *= np.exp(-(fx**2 + fy**2) / (2.0 * LOWPASS_CYCLES_PER_PX**2))
     r = np.fft.irfft2(cross, s=(h, w))
     py, px = np.unravel_index(int(np.argmax(r)), r.shape)
     c = float(r[py, px])

@@ -63,7 +63,9 @@ class SafetyConfig:
         Control period (0.25 s, the paper's 4 Hz).
     frame_timeout_s : float, s
         A fault latches when no fresh stack arrived for longer than this. Must be > 0: a
-        timeout cannot be disabled. The default (0.6 s) rides out two dropped stacks at 4 Hz.
+        timeout cannot be disabled. Judged at each control cycle: with stacks arriving on
+        the 4 Hz ticks (the simulator) the default (0.6 s) rides out two dropped stacks;
+        ``focusnav replay`` judges every gap at the moment it passes the timeout.
     latency_budget_s : float, s
         Largest accepted frame age at the decision (``t - oldest stamp``, plus compute time
         when ``count_compute_latency``); more latches a ``latency`` fault.

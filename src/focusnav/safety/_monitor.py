@@ -389,7 +389,9 @@ class SafetyMonitor:
                     )
             return None
         spread = float(st.max() - st.min())
-        if spread > cfg.sync_slop_s:
+        # a spread equal to the slop passes: stamps of 1.75 and 1.77 s differ by
+        # 0.020000000000000018 in binary floating point, which is not "more than 20 ms"
+        if spread > cfg.sync_slop_s + 1e-9:
             self._latch(
                 t,
                 "desync",

@@ -36,7 +36,7 @@ from __future__ import annotations
 import csv
 import math
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -478,9 +478,10 @@ def summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     Parameters
     ----------
     rows : sequence of dict
-        Per-world results as :func:`run_world` returns them (the ``result`` of each
-        ``worlds/world_<i>.json`` that ``focusnav barn --out`` writes), e.g. from several
-        runs over disjoint world ranges.
+        Per-world results as :func:`run_world` returns them, or the loaded
+        ``worlds/world_<i>.json`` files that ``focusnav barn --out`` writes (``{"settings",
+        "result"}``: their ``result`` is used), e.g. from several runs over disjoint world
+        ranges.
 
     Returns
     -------
@@ -489,6 +490,18 @@ def summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         ``fall_rate``, ``mean_score``, ``mean_score_normalised``, ``mean_time_s`` (all
         0.0 for no rows).
     """
+    unwrapped = []
+    for i, r in enumerate(rows):
+        if isinstance(r, Mapping) and "status" not in r and isinstance(r.get("result"), Mapping):
+            r = r["result"]  # a saved worlds/world_<i>.json
+        if not isinstance(r, Mapping) or "status" not in r:
+            raise InputError(
+                f"summary: rows[{i}]: expected a world's result (with 'status') or a saved "
+                f"worlds/world_<i>.json object, got {type(r).__name__}"
+                + (f" with keys {sorted(r)[:6]}" if isinstance(r, Mapping) else "")
+            )
+        unwrapped.append(r)
+    rows = unwrapped
     n = len(rows)
 
     def rate(key: str) -> float:

@@ -171,7 +171,8 @@ def _topdown(result: SimResult, path: Path) -> None:
     plt.close(fig)
 
 
-def _strip(result: SimResult, path: Path) -> None:
+def _strip(result: SimResult, path: Path) -> bool:
+    """Write the camera strip; False (nothing written) when the run captured no moment."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -182,7 +183,7 @@ def _strip(result: SimResult, path: Path) -> None:
     even = [s for s in result.snapshots if not s.why]
     snaps = sorted(events + even[: max(6 - len(events), 0)], key=lambda s: s.t)
     if not snaps:
-        return
+        return False
     n = snaps[0].images.shape[0]
     n_labels = max(n, 3)
     fig, axes = plt.subplots(
@@ -221,6 +222,7 @@ def _strip(result: SimResult, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+    return True
 
 
 class _MapRaster:
@@ -417,7 +419,11 @@ def write_report(result: SimResult, out: str | Path, *, movie: bool = True) -> d
     payload["events"] = [e.to_dict() for e in result.events]
     files["metrics"].write_text(json.dumps(payload, indent=2) + "\n")
     _topdown(result, files["topdown"])
-    _strip(result, files["strip"])
+    if not _strip(result, files["strip"]):
+        # no moment was captured (a run stopped in its first cycles, or no camera frames):
+        # a previous report's strip would not belong to this run
+        files["strip"].unlink(missing_ok=True)
+        del files["strip"]
     if movie and result.movie:
         files["movie"] = d / "run.gif"
         _movie(result, files["movie"])

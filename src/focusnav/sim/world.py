@@ -575,8 +575,9 @@ class WorldBuilder:
         for g0, g1 in gaps:
             if g0 < pos - 1e-9 or g1 > L + 1e-9 or g1 <= g0:
                 raise ConfigError(
-                    f"wall {name!r}: doorway ({(g0 + g1) / 2}, {g1 - g0}) does not fit in "
-                    f"the wall (length {L:.3f} m) or overlaps another doorway"
+                    f"wall {name!r}: doorway at {(g0 + g1) / 2:.4g} m, width {g1 - g0:.4g} m "
+                    f"(from {g0:.4g} to {g1:.4g} m along the wall) does not fit in the wall "
+                    f"(length {L:.3f} m) or overlaps another doorway"
                 )
             cuts.append((pos, g0))
             self._doorways.append(
@@ -1217,18 +1218,19 @@ def world_from_dict(data: Mapping[str, Any], *, source: str = "", path: str = "w
                 name=w.text("name", w.path),
             )
         w.done()
+    bounds = t.rect("bounds")
     for o in t.tables("obstacles"):
         kind = o.text("type", choices=_OBSTACLE_TYPES)
-        if not o.boolean("enabled", True):
-            o.seen.update(o.data.keys())
-            continue
+        # a disabled obstacle is checked as an enabled one (a typo in it must not pass, and
+        # `--set world.obstacles[i].enabled=true` must give a valid world), then left out
+        ob = b if o.boolean("enabled", True) else WorldBuilder(bounds=bounds)
         name = o.text("name", o.path)
         light = o.num("light", 1.0, nonneg=True)
         x, y = o.num("x"), o.num("y")
         yaw = math.radians(o.num("yaw_deg", 0.0))
         with o.context():
             if kind == "box":
-                b.box(
+                ob.box(
                     x,
                     y,
                     size=o.sizes("size"),
@@ -1240,7 +1242,7 @@ def world_from_dict(data: Mapping[str, Any], *, source: str = "", path: str = "w
                     name=name,
                 )
             elif kind == "slab":
-                b.slab(
+                ob.slab(
                     x,
                     y,
                     size=o.sizes("size"),
@@ -1252,7 +1254,7 @@ def world_from_dict(data: Mapping[str, Any], *, source: str = "", path: str = "w
                     name=name,
                 )
             elif kind == "cylinder":
-                b.cylinder(
+                ob.cylinder(
                     x,
                     y,
                     radius=o.num("radius", positive=True),
@@ -1263,7 +1265,7 @@ def world_from_dict(data: Mapping[str, Any], *, source: str = "", path: str = "w
                     name=name,
                 )
             elif kind == "bush":
-                b.bush(
+                ob.bush(
                     x,
                     y,
                     radius=o.num("radius", 0.5, positive=True),
@@ -1272,7 +1274,7 @@ def world_from_dict(data: Mapping[str, Any], *, source: str = "", path: str = "w
                     name=name,
                 )
             elif kind == "table":
-                b.table(
+                ob.table(
                     x,
                     y,
                     size=o.sizes("size", (1.2, 0.6)),
@@ -1284,7 +1286,7 @@ def world_from_dict(data: Mapping[str, Any], *, source: str = "", path: str = "w
                     name=name,
                 )
             else:
-                b.chair(
+                ob.chair(
                     x,
                     y,
                     yaw=yaw,

@@ -30,7 +30,7 @@ from typing import Any
 
 from focusnav._util import ConfigError, FocusnavError
 from focusnav.sweep._spec import DEFAULT_EPISODE_FN, Episode, SweepSpec
-from focusnav.sweep._store import ResultStore, check_out_dir, record_for, require
+from focusnav.sweep._store import RESULTS_NAME, ResultStore, check_out_dir, record_for, require
 
 __all__ = [
     "EpisodeFn",
@@ -372,6 +372,7 @@ def run_sweep(
     for spec in spec_list:  # before anything is written
         resolve_episode_fn(spec.fn)
         check_simulator_inputs(spec)
+    made = [d for d in (Path(out), Path(out) / RESULTS_NAME) if not d.exists()]
     store = ResultStore(out)
     todo: list[tuple[Episode, str]] = []
     seen: set[str] = set()
@@ -464,6 +465,14 @@ def run_sweep(
                         )
                     fut.release()
                     _handle(record)
+    except BaseException:
+        # nothing stored (no cluster to connect to, Ctrl-C before the first episode):
+        # leave no empty result folder this run made
+        if counts["ok"] + counts["failed"] == 0:
+            for d in reversed(made):
+                with contextlib.suppress(OSError):
+                    d.rmdir()  # only if still empty
+        raise
     finally:
         bar.close()
     return SweepSummary(

@@ -221,6 +221,13 @@ class SweepSpec:
             ) from None
         if not math.isfinite(dur) or dur <= 0:
             raise ConfigError(f"sweep duration_s: expected seconds > 0, got {duration_s!r}")
+        from focusnav.sim.scenarios import MAX_DURATION_S
+
+        if dur > MAX_DURATION_S:
+            raise ConfigError(
+                f"sweep duration_s: {dur:g} s is longer than the simulator's "
+                f"{MAX_DURATION_S:g} s limit per episode; use more seeds instead"
+            )
         plist: list[tuple[str, tuple[ParamValue, ...]]] = []
         for name, values in sorted((params or {}).items()):
             if not isinstance(name, str) or not _KEY_RE.match(name):
@@ -413,7 +420,10 @@ def parse_set(items: Iterable[str]) -> dict[str, list[ParamValue]]:
             raise ConfigError(f"--set: expected a dotted name like 'rig.height_m', got {key!r}")
         if key in out:
             raise ConfigError(f"--set: parameter {key!r} given twice")
-        out[key] = parse_param_values(values)
+        try:
+            out[key] = parse_param_values(values)
+        except ConfigError as exc:
+            raise ConfigError(f"{exc} (in --set {item})") from None
     return out
 
 

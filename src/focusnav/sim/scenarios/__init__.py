@@ -306,6 +306,10 @@ def canonical_key(key: str) -> str:
     return key
 
 
+#: The arrays of tables a world may hold (``world.NAME[i].key`` overrides).
+_WORLD_ARRAYS = ("floors", "stairs", "walls", "obstacles", "people", "crowds", "rings")
+
+
 def apply_overrides(
     data: Mapping[str, Any], overrides: Mapping[str, Any], *, source: str = ""
 ) -> dict[str, Any]:
@@ -340,13 +344,23 @@ def apply_overrides(
             )
         node: Any = out
         walked = []
+        if "[" in parts[-1]:
+            raise ConfigError(
+                f"{pre}{dotted}: set one key of the table, e.g. {dotted}.x, not the table itself"
+            )
         for part in parts[:-1]:
             m = _INDEX.match(part)
+            if m is None and "[" in part:
+                raise ConfigError(
+                    f"{pre}{dotted}: {part!r}: expected NAME[i] with i a whole number from 0"
+                )
             key, idx = (m.group(1), int(m.group(2))) if m else (part, None)
             walked.append(part)
             if key not in node:
                 if idx is None and part in ("rig", "robot", "sensor", "world", "safety"):
                     node[key] = {}
+                elif idx is not None and key in _WORLD_ARRAYS:
+                    raise ConfigError(f"{pre}{'.'.join(walked)}: this world has no {key}")
                 else:
                     raise ConfigError(
                         f"{pre}{'.'.join(walked)}: no such table{did_you_mean(key, node)}"
