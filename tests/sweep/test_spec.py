@@ -127,7 +127,7 @@ def test_parse_set_errors(items: list[str], match: str) -> None:
         ({"seeds": [1, 1]}, "no repeats"),
         ({"duration_s": 0}, "duration_s"),
         ({"duration_s": "x"}, "duration_s"),
-        ({"duration_s": 2e6}, r"longer than the simulator.s 1e\+06 s limit"),
+        ({"duration_s": 2e6}, r"sweep duration_s: 2e\+06 s is longer than the 1e\+06 s limit"),
         ({"params": {"a": []}}, "at least one value"),
         ({"params": {"a": [1, 1.0]}}, "repeated"),
         ({"params": {"a": [None]}}, "expected numbers"),

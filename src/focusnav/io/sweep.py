@@ -9,6 +9,7 @@ per stack (phase correlation between consecutive frames) and reported in pixels.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterator, Sequence
 from typing import Protocol, runtime_checkable
@@ -58,6 +59,16 @@ def _prepare(image: np.ndarray, factor: int) -> np.ndarray:
 LOWPASS_CYCLES_PER_PX = 0.02
 
 
+@functools.lru_cache(maxsize=8)
+def _lowpass(h: int, w: int) -> np.ndarray:
+    """The Gaussian weight of an (h, w) image's half spectrum (read-only, cached)."""
+    fy = np.fft.fftfreq(h)[:, None]
+    fx = np.fft.rfftfreq(w)[None, :]
+    weight = np.exp(-(fx**2 + fy**2) / (2.0 * LOWPASS_CYCLES_PER_PX**2))
+    weight.flags.writeable = False
+    return weight
+
+
 def _subpixel(left: float, centre: float, right: float) -> float:
     # The low-passed peak is a Gaussian: a parabola through the logarithms of the peak
     # and its neighbours is exact for it.
@@ -101,9 +112,7 @@ def frame_shift_px(a: np.ndarray, b: np.ndarray, *, max_side: int = 640) -> tupl
     h, w = pa.shape
     cross = np.fft.rfft2(pb) * np.conj(np.fft.rfft2(pa))
     cross /= np.maximum(np.abs(cross), 1e-12)
-    fy = np.fft.fftfreq(h)[:, None]
-    fx = np.fft.rfftfreq(w)[None, :]
-    cross *= np.exp(-(fx**2 + fy**2) / (2.0 * LOWPASS_CYCLES_PER_PX**2))
+    cross *= _lowpass(h, w)
     r = np.fft.irfft2(cross, s=(h, w))
     py, px = np.unravel_index(int(np.argmax(r)), r.shape)
     c = float(r[py, px])

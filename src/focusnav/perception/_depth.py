@@ -202,13 +202,19 @@ def _is_normalisation(obj: Any) -> bool:
     return isinstance(obj, GainNormalisation)
 
 
+#: What to do with an (H, W, channels) colour frame given where grey images belong.
+_SPLIT_HINT = "give one grey image per camera, or split a colour frame with focusnav.split_rgb"
+
+
+def _is_colour(shape: tuple[int, ...]) -> bool:
+    return len(shape) == 3 and shape[-1] in (3, 4)
+
+
 def _too_many(shape: tuple[int, ...]) -> InputError:
     hint = ""
-    if len(shape) == 3 and shape[-1] in (3, 4):
-        hint = (
-            f"; an array of shape {shape} looks like one colour frame (H, W, channels): "
-            "give one grey image per camera, or split a colour frame with focusnav.split_rgb"
-        )
+    if _is_colour(shape):
+        hint = f"; an array of shape {shape} looks like one colour frame (H, W, channels): "
+        hint += _SPLIT_HINT
     return InputError(f"images: at most 127 images fit an int8 label, got {shape[0]}{hint}")
 
 
@@ -250,14 +256,11 @@ def check_images(images: Any) -> list[NDArray[Any]]:
         for i, im in enumerate(images):
             a = im if isinstance(im, np.ndarray) else np.asarray(im)
             if a.ndim != 2:
-                hint = ""
-                if a.ndim == 3 and a.shape[-1] in (3, 4):
-                    hint = (
-                        " (an (H, W, channels) colour frame: give one grey image per camera, "
-                        "or split a frame holding the cameras in R, G, B with "
-                        "focusnav.split_rgb)"
-                    )
-                raise InputError(f"images[{i}]: expected a 2-D image, got shape {a.shape}{hint}")
+                hint = f" (an (H, W, channels) colour frame: {_SPLIT_HINT})"
+                raise InputError(
+                    f"images[{i}]: expected a 2-D image, got shape {a.shape}"
+                    + (hint if _is_colour(a.shape) else "")
+                )
             _check_dtype(f"images[{i}]", a.dtype)
             stack.append(a)
     if len(stack) < 2:

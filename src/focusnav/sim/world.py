@@ -1171,8 +1171,9 @@ def world_from_dict(data: Mapping[str, Any], *, source: str = "", path: str = "w
     """
     t = _Table(data, path, source)
     sx, sy, syaw = t.vec("start", 3, (0.0, 0.0, 0.0))
+    bounds = t.rect("bounds")
     b = WorldBuilder(
-        bounds=t.rect("bounds"),
+        bounds=bounds,
         illuminance=t.num("illuminance", 1.0, positive=True),
         sky=t.num("sky", 0.6, nonneg=True),
         start=(sx, sy, math.radians(syaw)),
@@ -1218,7 +1219,6 @@ def world_from_dict(data: Mapping[str, Any], *, source: str = "", path: str = "w
                 name=w.text("name", w.path),
             )
         w.done()
-    bounds = t.rect("bounds")
     for o in t.tables("obstacles"):
         kind = o.text("type", choices=_OBSTACLE_TYPES)
         # a disabled obstacle is checked as an enabled one (a typo in it must not pass, and

@@ -221,13 +221,9 @@ class SweepSpec:
             ) from None
         if not math.isfinite(dur) or dur <= 0:
             raise ConfigError(f"sweep duration_s: expected seconds > 0, got {duration_s!r}")
-        from focusnav.sim.scenarios import MAX_DURATION_S
+        from focusnav.sim.scenarios import check_duration
 
-        if dur > MAX_DURATION_S:
-            raise ConfigError(
-                f"sweep duration_s: {dur:g} s is longer than the simulator's "
-                f"{MAX_DURATION_S:g} s limit per episode; use more seeds instead"
-            )
+        check_duration(dur, "sweep duration_s")  # the simulator's limit per episode
         plist: list[tuple[str, tuple[ParamValue, ...]]] = []
         for name, values in sorted((params or {}).items()):
             if not isinstance(name, str) or not _KEY_RE.match(name):
