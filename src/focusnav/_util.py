@@ -24,9 +24,22 @@ class ConfigError(FocusnavError, ValueError):
 
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str:
-    """``"; did you mean 'x'?"`` for the closest choice, or ``""`` when none is close."""
-    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
-    return f"; did you mean {close[0]!r}?" if close else ""
+    """``"; did you mean 'x'?"`` for the closest choice, or ``""`` when none is close.
+
+    A choice is close when :class:`difflib.SequenceMatcher` scores it 0.7 or more, or 0.6
+    or more and it starts with the same character (a typo rarely hits the first letter;
+    so ``pich`` finds ``pitch_deg`` while ``lidar`` does not find ``ideal``).
+    """
+    matcher = difflib.SequenceMatcher(b=word)
+    best: tuple[float, str] | None = None
+    for choice in choices:
+        matcher.set_seq1(choice)
+        score = matcher.ratio()
+        if score < 0.7 and not (score >= 0.6 and choice[:1] == word[:1]):
+            continue
+        if best is None or score > best[0]:
+            best = (score, choice)
+    return f"; did you mean {best[1]!r}?" if best else ""
 
 
 def check_out_dir(

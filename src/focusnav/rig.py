@@ -53,13 +53,38 @@ def blur_diameter_m(
     --------
     >>> float(blur_diameter_m(1.0, 1.0, focal_length_m=0.012, f_number=1.4))
     0.0
+
+    Raises
+    ------
+    ConfigError
+        A lens value that is not a positive finite number, a focus distance not beyond the
+        focal length, or distances that are not numbers.
     """
-    d = np.asarray(distance_m, dtype=np.float64)
-    f, s = focal_length_m, focus_m
+    f = _lens_number("focal_length_m", focal_length_m)
+    n = _lens_number("f_number", f_number)
+    s = _lens_number("focus_m", focus_m)
+    if s <= f:
+        raise ConfigError(
+            f"focus_m: {s!r} m is not beyond the focal length {f!r} m (a thin lens focuses "
+            "only beyond it; in metres, not millimetres)"
+        )
+    try:
+        d = np.asarray(distance_m, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError(f"distance_m: expected distances in metres, got {distance_m!r}") from None
     # |d - s| / d == |1 - s/d|; written in dioptres so that d = inf is exact.
     with np.errstate(divide="ignore"):
         inv_d = np.where(np.isinf(d), 0.0, 1.0 / d)
-    return np.asarray(f * f * np.abs(1.0 - s * inv_d) / (f_number * (s - f)), dtype=np.float64)
+    return np.asarray(f * f * np.abs(1.0 - s * inv_d) / (n * (s - f)), dtype=np.float64)
+
+
+def _lens_number(name: str, value: Any) -> float:
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"{name}: expected a positive number, got {value!r}")
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"{name}: expected a positive finite number, got {value!r}")
+    return v
 
 
 @functools.lru_cache(maxsize=8)
@@ -276,6 +301,15 @@ class Rig:
                 f"Rig.grid: expected (rows, cols) of positive integers, got {self.grid!r}"
             )
         object.__setattr__(self, "grid", (int(g[0]), int(g[1])))
+        for n, px, name, what in (
+            (self.grid[0], self.height_px, "height_px", "rows"),
+            (self.grid[1], self.width_px, "width_px", "columns"),
+        ):
+            if n > px:  # some grid cells would hold no pixel at all
+                raise ConfigError(
+                    f"Rig.grid: {n} {what} do not fit {px} px ({name}): every cell needs "
+                    f"pixels (focusnav.depth_map needs 3 x 3 per cell)"
+                )
 
     # ----------------------------------------------------------------- basics
     @property
@@ -297,7 +331,7 @@ class Rig:
         The near-focused camera sits farther from its lens and magnifies more ("focus
         breathing": ~2.5 % between 0.4 m and 2 m with the paper's lenses).
         """
-        f, s = self.focal_length_m, self.focus_m[camera]
+        f, s = self.focal_length_m, self.focus_m[self._camera(camera)]
         return f * s / (s - f)
 
     def focal_px(self, camera: int) -> float:
@@ -308,7 +342,7 @@ class Rig:
         """Blur-circle diameter in pixels of ``camera`` for objects at ``distance_m``."""
         c = blur_diameter_m(
             distance_m,
-            self.focus_m[camera],
+            self.focus_m[self._camera(camera)],
             focal_length_m=self.focal_length_m,
             f_number=self.f_number,
         )
@@ -496,7 +530,7 @@ class Rig:
         -------
         (low, high) : tuple of float, m, or None
             The interval (to 1e-6 m) of heights in [0.01, 20] m, or ``None`` if none gives
-            the pattern. For the paper's rig at 35 degrees: about (0.764, 0.882).
+            the pattern. For the paper's rig at 35 degrees: about (0.764, 0.883).
         """
         return self._pattern_range("height_m", pattern, min_margin)
 

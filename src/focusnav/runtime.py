@@ -17,6 +17,7 @@ Examples
 
 from __future__ import annotations
 
+import numbers
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -25,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from focusnav._util import ConfigError
+from focusnav._util import ConfigError, FocusnavError
 from focusnav.control._command import Command
 from focusnav.rig import Rig
 from focusnav.safety._config import SafetyConfig
@@ -104,7 +105,18 @@ class Pipeline:
         if not isinstance(rig, Rig):
             raise ConfigError(f"rig: expected a focusnav.Rig, got {type(rig).__name__}")
         self.rig = rig
-        self.grid: tuple[int, int] = tuple(grid) if grid is not None else rig.grid  # type: ignore[assignment]
+        if grid is None:
+            self.grid: tuple[int, int] = rig.grid
+        else:
+            try:
+                g = tuple(grid)
+            except TypeError:
+                g = ()
+            if len(g) != 2 or not all(
+                isinstance(x, int | np.integer) and not isinstance(x, bool) and x >= 1 for x in g
+            ):
+                raise ConfigError(f"grid: expected (rows, cols) of integers >= 1, got {grid!r}")
+            self.grid = (int(g[0]), int(g[1]))
         if monitor is None:
             monitor = SafetyMonitor(SafetyConfig(), rig=rig, grid=self.grid)
         elif not isinstance(monitor, SafetyMonitor):
@@ -115,26 +127,61 @@ class Pipeline:
                 f"pipeline has {rig.n_cameras} cameras and grid {self.grid}"
             )
         self.monitor = monitor
-        if controller is None:
-            from focusnav import PaperController
+        from focusnav import PaperController
 
-            controller = PaperController()
-        if not callable(getattr(controller, "step", None)):
+        n_labels = max(rig.n_cameras, 3)
+        if controller is None:
+            controller = PaperController(n_labels=n_labels)
+        if isinstance(controller, type) or not callable(getattr(controller, "step", None)):
+            what = f"the class {controller.__name__}" if isinstance(controller, type) else None
             raise ConfigError(
-                f"controller: expected an object with step(labels) -> Command, got "
-                f"{type(controller).__name__}"
+                "controller: expected an object with step(labels) -> Command, got "
+                f"{what or type(controller).__name__}"
+                + ("; pass an instance, e.g. PaperController()" if what else "")
             )
+        if isinstance(controller, PaperController):
+            if controller.grid is not None and controller.grid != self.grid:
+                raise ConfigError(
+                    f"controller: built for grid {controller.grid}, but the pipeline's depth "
+                    f"maps have grid {self.grid}"
+                )
+            if controller.options["n_labels"] != n_labels:
+                raise ConfigError(
+                    f"controller: n_labels={controller.options['n_labels']}, but the rig's "
+                    f"{rig.n_cameras} cameras give labels for n_labels={n_labels}"
+                )
         self.controller = controller
         if perception is None:
             from focusnav import depth_map
 
             perception = depth_map
+            default_perception = True
+        else:
+            if not callable(perception):
+                raise ConfigError(f"perception: expected a callable, got {perception!r}")
+            default_perception = False
         self._perceive = perception
+        if depth_options is not None and not isinstance(depth_options, Mapping):
+            raise ConfigError(f"depth_options: expected a mapping, got {depth_options!r}")
         self._options: dict[str, Any] = dict(depth_options or {})
+        for key in ("grid", "measure", "normalisation"):
+            if key in self._options:
+                raise ConfigError(
+                    f"depth_options: {key!r} is an argument of Pipeline itself (Pipeline("
+                    f"{key}=...)), not a depth option"
+                )
         self._options["grid"] = self.grid
         self._options["measure"] = measure
         if normalisation is not None:
             self._options["normalisation"] = normalisation
+        if default_perception:
+            # the options, the measure and the normalisation's camera count are checked now,
+            # on a blank stack of the rig's size, not as a perception fault on the first cycle
+            blank = np.zeros((rig.n_cameras, rig.height_px, rig.width_px), np.uint8)
+            try:
+                perception(blank, **self._options)
+            except FocusnavError as exc:
+                raise ConfigError(f"Pipeline: {exc}") from None
         self._broken: str | None = None
 
     @property
@@ -198,5 +245,6 @@ class Pipeline:
             events = (self._broken,) if first else ()
         if self._broken is not None and state != "fault":
             command, state = Command(0.0, 0.0, "fault:monitor_error"), "fault"
-        tf = float(t) if isinstance(t, int | float) else float("nan")
+        real = isinstance(t, numbers.Real) and not isinstance(t, bool | np.bool_)
+        tf = float(t) if real else float("nan")
         return StepResult(tf, depth, raw, command, state, events, time.perf_counter() - t0)

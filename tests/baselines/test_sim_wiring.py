@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from focusnav import ConfigError
+from focusnav._util import did_you_mean
 from focusnav.sim.run import simulate
 
 
@@ -47,6 +48,26 @@ def test_baseline_keeps_report_frames() -> None:
 def test_unknown_sensor() -> None:
     with pytest.raises(ConfigError, match="did you mean 'ideal'"):
         simulate("empty-floor", duration_s=1.0, sensor="idael")
+
+
+def test_a_far_sensor_name_gets_no_suggestion() -> None:
+    # 'lidar' scores 0.6 against 'ideal' but starts with another letter: no guess
+    with pytest.raises(ConfigError, match=r"got 'lidar'$"):
+        simulate("empty-floor", duration_s=1.0, sensor="lidar")
+
+
+@pytest.mark.parametrize(
+    ("word", "choices", "expected"),
+    [
+        ("lidar", ["dff", "ideal", "sonar"], ""),
+        ("idael", ["dff", "ideal", "sonar"], "; did you mean 'ideal'?"),
+        ("pich", ["height_m", "pitch_deg"], "; did you mean 'pitch_deg'?"),
+        ("empty", ["doorway", "empty-floor"], "; did you mean 'empty-floor'?"),
+        ("zzz", ["doorway", "empty-floor"], ""),
+    ],
+)
+def test_did_you_mean(word: str, choices: list[str], expected: str) -> None:
+    assert did_you_mean(word, choices) == expected
 
 
 def test_cli_sim_sensor_and_goal(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]

@@ -363,7 +363,7 @@ GOOD = np.zeros((2, 30, 40), np.uint8)
         (np.zeros((2, 14, 40), np.uint8), r"too small for grid \(5, 8\)"),
         ("a.png", "expected a sequence"),
         (np.zeros((2, 30, 40), ">u2"), r"uint16 in non-native byte order .*astype\('<u2'\)"),
-        (np.zeros((480, 640, 3), np.uint8), r"got 480; .*looks like one colour frame.*split_rgb"),
+        (np.zeros((480, 640, 3), np.uint8), r"\(480, 640, 3\) is one colour frame.*split_rgb"),
         (
             [np.zeros((30, 40, 3), np.uint8)] * 3,
             r"images\[0\]: expected a 2-D image, got shape \(30, 40, 3\) \(an \(H, W, "

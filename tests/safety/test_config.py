@@ -104,3 +104,63 @@ def test_monitor_needs_floor_expectation_or_explicit_opt_out() -> None:
     SafetyMonitor(SafetyConfig(floor_self_test=False), n_cameras=3, grid=(5, 8))
     with pytest.raises(ConfigError, match="expected_floor"):
         SafetyMonitor(n_cameras=3, grid=(5, 8), expected_floor=[0, 0, 1])
+
+
+# ------------------------------------------------- construction checks (API review)
+def test_unknown_stop_cells_beyond_the_corridor_is_refused() -> None:
+    from focusnav import Rig, SafetyMonitor
+
+    SafetyMonitor(SafetyConfig(unknown_stop_cells=16), rig=Rig())  # 2 rows x 8 columns
+    with pytest.raises(ConfigError, match=r"unknown_stop_cells: 17 is more than the 16 cells"):
+        SafetyMonitor(SafetyConfig(unknown_stop_cells=17), rig=Rig())
+    with pytest.raises(ConfigError, match=r"more than the 4 cells .*2 rows x 2 columns"):
+        SafetyMonitor(SafetyConfig(unknown_stop_cells=5, corridor_cols=(3, 5)), rig=Rig())
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"rig": "paper"}, r"rig: expected a focusnav\.Rig, got 'paper'"),
+        ({"n_cameras": 3, "grid": 5}, r"grid must be \(rows, cols\) >= 1, got 5"),
+        ({"n_cameras": 3, "grid": (True, 8)}, r"grid must be"),
+    ],
+)
+def test_monitor_arguments_are_checked(kwargs: dict, match: str) -> None:
+    from focusnav import SafetyMonitor
+
+    with pytest.raises(ConfigError, match=match):
+        SafetyMonitor(SafetyConfig(floor_self_test=False), **kwargs)
+
+
+def test_numpy_numbers_are_settings_like_python_ones() -> None:
+    import json
+
+    import numpy as np
+
+    cfg = SafetyConfig(cycle_s=np.float32(0.25), resume_cycles=np.int64(2))
+    assert cfg.cycle_s == 0.25 and type(cfg.cycle_s) is float
+    assert cfg.resume_cycles == 2 and type(cfg.resume_cycles) is int
+    json.dumps(cfg.to_dict())
+    with pytest.raises(ConfigError, match="floor_self_test: expected true or false"):
+        SafetyConfig(floor_self_test=np.bool_(True))  # type: ignore[arg-type]
+
+
+def test_a_rig_that_sees_over_the_horizon_gets_far_rows() -> None:
+    from focusnav import Rig, SafetyMonitor
+    from focusnav.safety import expected_floor_labels
+
+    rig = Rig(pitch_deg=3)
+    assert -1 in rig.floor_labels()
+    assert expected_floor_labels(rig) == tuple(max(x, 0) for x in rig.floor_labels())
+    SafetyMonitor(rig=rig)  # no error blaming safety.expected_floor
+
+
+def test_from_toml_names_a_folder_and_a_file_that_is_not_text(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ConfigError, match="is a folder"):
+        SafetyConfig.from_toml(tmp_path)
+    bad = tmp_path / "s.toml"
+    bad.write_bytes(b"v_max_m_s = 0.2\n\xff\xfe\n")
+    with pytest.raises(ConfigError, match=r"s\.toml: not valid TOML \(not UTF-8"):
+        SafetyConfig.from_toml(bad)
+    with pytest.raises(ConfigError, match="expected a file path, got None"):
+        SafetyConfig.from_toml(None)  # type: ignore[arg-type]

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from _safety_synth import FLOOR
 
-from focusnav import Command, Rig, SafetyConfig, SafetyMonitor
+from focusnav import Command, ConfigError, Rig, SafetyConfig, SafetyMonitor
 from focusnav.safety import clamp_command
 
 DT = 0.25
@@ -133,8 +133,34 @@ def test_unsynchronised_stack(rng) -> None:
     m3 = monitor()
     assert cycle(m3, 1.77, frames(rng), stamps=[1.75, 1.77, 1.75]).state == "ok"
     m4 = monitor()
-    d = cycle(m4, 1.77, frames(rng), stamps=[1.75, 1.7701, 1.75])
+    d = cycle(m4, 1.7701, frames(rng), stamps=[1.75, 1.7701, 1.75])
     assert kinds(d) == ["desync"]
+
+
+def test_stamps_later_than_now_latch_clock(rng) -> None:
+    # stamps on another clock (epoch seconds against a monotonic t) read as frames from the
+    # future: their age t - stamp is negative and would hide any latency
+    m = monitor()
+    d = cycle(m, 0.0, frames(rng), stamps=[1.7e9] * 3)
+    assert d.state == "fault" and kinds(d) == ["clock"]
+    assert "later than now" in d.events[0]
+    m2 = monitor()
+    d = cycle(m2, 5.0, frames(rng), stamps=[5.0, 5.0, 5.01])  # one camera 10 ms ahead
+    assert kinds(d) == ["clock"]
+    # equal to now (replay: t is the newest stamp) is fine
+    m3 = monitor()
+    assert cycle(m3, 5.0, frames(rng), stamps=[5.0, 4.995, 5.0]).state == "ok"
+
+
+def test_a_compute_time_that_is_no_number_latches_latency(rng) -> None:
+    from focusnav.control import Command
+
+    for bad in (float("nan"), "0.1", None):
+        m = monitor(count_compute_latency=True)
+        t = run_ok(m, rng, 1)
+        m.check_frames(t, frames(rng))
+        d = m.command(t, Command(0.1, 0.0, "clear"), compute_s=bad)  # type: ignore[arg-type]
+        assert d.state == "fault" and kinds(d) == ["latency"], bad
 
 
 def test_black_frame(rng) -> None:
@@ -331,11 +357,36 @@ def test_flicker_at_a_decision_threshold_is_debounced(rng) -> None:
         (math.nan, 0.1, (0.0, 0.0)),
         (0.1, math.inf, (0.0, 0.0)),
         ("x", 0.0, (0.0, 0.0)),
+        ("0.1", 0.0, (0.0, 0.0)),  # a string is no speed, even one float() would take
+        (True, 0.0, (0.0, 0.0)),  # nor is a bool
+        (0.1, np.bool_(True), (0.0, 0.0)),
+        (None, 0.0, (0.0, 0.0)),
+        (np.float32(0.25), np.array(-0.25), (0.25, -0.25)),  # NumPy numbers are numbers
     ],
 )
 def test_final_clamp(v, omega, expected) -> None:
     cmd, _ = clamp_command(v, omega, v_min=0.0, v_max=0.3048, omega_max=0.5236, reason="r")
     assert (cmd.v, cmd.omega) == expected
+
+
+@pytest.mark.parametrize(
+    "limits",
+    [
+        {"v_min": 0.5, "v_max": 0.3, "omega_max": 0.5},
+        {"v_min": 0.0, "v_max": 0.3, "omega_max": -0.5},
+        {"v_min": -0.1, "v_max": 0.3, "omega_max": 0.5},
+    ],
+)
+def test_final_clamp_refuses_limits_it_cannot_keep(limits) -> None:
+    with pytest.raises(ConfigError, match="clamp_command: expected limits"):
+        clamp_command(0.1, 0.0, reason="r", **limits)
+
+
+def test_a_bool_or_string_speed_from_a_controller_latches_a_stop(rng) -> None:
+    for v in (True, "0.25"):
+        m = monitor()
+        d = cycle(m, 0.0, frames(rng), raw=SimpleNamespace(v=v, omega=0.0, reason="mine"))
+        assert d.state == "fault" and d.command == Command(0.0, 0.0, "fault:nonfinite_command")
 
 
 def test_nan_command_latches_a_stop(rng) -> None:

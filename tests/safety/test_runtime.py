@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from _safety_synth import FLOOR, SynthStack
 
-from focusnav import Command, ConfigError, InputError, PaperController, SafetyConfig
+from focusnav import Command, ConfigError, InputError, PaperController, Rig, SafetyConfig
 from focusnav.runtime import Pipeline, StepResult
 
 DT = 0.25
@@ -128,3 +128,45 @@ def test_pipeline_validates_its_parts(rig) -> None:
         Pipeline(rig=rig, controller=object())
     with pytest.raises(ConfigError, match="monitor: built for"):
         Pipeline(rig=rig, monitor=SafetyMonitor(rig=Rig(grid=(4, 8))))
+
+
+# ------------------------------------------------------- construction checks (API review)
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"measure": "tenengard"}, r"Pipeline: measure: .*did you mean 'tenengrad'"),
+        ({"depth_options": {"noise_sgima": 1}}, r"unknown option 'noise_sgima'"),
+        ({"depth_options": {"noise_sigma": -1}}, r"noise_sigma: expected >= 0"),
+        ({"depth_options": {"measure": "tenengrad"}}, r"'measure' is an argument of Pipeline"),
+        ({"depth_options": {"grid": (4, 6)}}, r"'grid' is an argument of Pipeline"),
+        ({"depth_options": [("noise_sigma", 1)]}, r"depth_options: expected a mapping"),
+        ({"normalisation": "gain.json"}, r"normalisation: expected a GainNormalisation"),
+        ({"controller": PaperController}, r"got the class PaperController; pass an instance"),
+        ({"controller": PaperController(grid=(4, 6))}, r"built for grid \(4, 6\)"),
+        ({"controller": PaperController(n_labels=4)}, r"n_labels=4, but the rig's 3 cameras"),
+        ({"grid": 5}, r"grid: expected \(rows, cols\)"),
+        ({"perception": "depth_map"}, r"perception: expected a callable"),
+    ],
+)
+def test_bad_pipeline_options_are_refused_when_it_is_built(kwargs: dict, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        Pipeline(rig=Rig(), **kwargs)
+
+
+def test_a_normalisation_for_other_cameras_is_refused_when_built() -> None:
+    from focusnav import GainNormalisation
+
+    with pytest.raises(ConfigError, match="normalisation is for 2 cameras"):
+        Pipeline(rig=Rig(), normalisation=GainNormalisation.identity(2))
+
+
+def test_default_controller_has_one_label_per_camera() -> None:
+    rig = Rig(focus_m=(0.4, 0.7, 1.0, 2.0))
+    assert Pipeline(rig=rig).controller.options["n_labels"] == 4
+
+
+def test_step_time_of_a_numpy_scalar_is_kept() -> None:
+    p = Pipeline(rig=Rig())
+    stack = np.zeros((3, 480, 640), np.uint8)
+    assert p.step(np.float32(0.5), stack).t == 0.5
+    assert p.step(np.int64(1), stack).t == 1.0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from focusnav import ConfigError
@@ -135,3 +136,54 @@ def test_apply_overrides_does_not_touch_its_input() -> None:
     data = {"name": "x", "world": {"bounds": [0, 0, 1, 1]}}
     out = apply_overrides(data, {"world.illuminance": 2.0})
     assert "illuminance" not in data["world"] and out["world"]["illuminance"] == 2.0
+
+
+# ------------------------------------------------------------ the [controller] table
+def test_controller_options_reach_the_simulators_controller() -> None:
+    from focusnav.sim.run import _build_pipeline
+    from focusnav.sim.sensors import SimHooks
+
+    default = load_scenario("lecture-room")
+    assert default.controller == {}
+    sc = load_scenario(
+        "lecture-room",
+        overrides={"controller.steer": "each-cycle", "controller.corridor": "all"},
+    )
+    assert sc.controller == {"steer": "each-cycle", "corridor": "all"}
+    opts = _build_pipeline(sc, None).controller.options
+    assert (opts["steer"], opts["corridor"]) == ("each-cycle", "all")
+    assert opts["period_s"] == sc.robot.cycle_s and opts["n_labels"] == 3
+    assert _build_pipeline(default, None).controller.options["steer"] == "hold"
+    # the baselines' and the goal controller's PaperController too
+    setup = SimHooks(sc, sensor="ideal", rng=np.random.default_rng(0), pose=lambda: (0, 0, 0))
+    assert setup.controller.options["steer"] == "each-cycle"
+
+
+def test_controller_table_in_a_scenario_file(tmp_path: Path) -> None:
+    f = tmp_path / "mine.toml"
+    f.write_text(
+        "name = 'mine'\n[controller]\nsteer = 'each-cycle'\ndropoff_far_cells = 6\n"
+        "[world]\nbounds = [-2, -2, 2, 2]\n[[world.floors]]\nrect = [-2, -2, 2, 2]\n"
+    )
+    assert load_scenario(f).controller == {"steer": "each-cycle", "dropoff_far_cells": 6}
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        (
+            "controller.stear",
+            "hold",
+            r"controller\.stear: .*no option 'stear'; did you mean 'steer'",
+        ),
+        ("controller.steer", "wobble", r"controller: PaperController steer: expected one of"),
+        ("controller.period_s", 0.5, r"controller\.period_s: .*takes it from robot\.cycle_s"),
+        ("controller.n_labels", 4, r"controller\.n_labels: .*camera count"),
+        ("controller.corridor", [True, False], r"mask of shape \(2,\) does not fit grid \(5, 8\)"),
+        ("controller.steer.x", 1, r"expected controller\.NAME"),
+        ("controllr.steer", "hold", r"unknown section 'controllr'; did you mean 'controller'"),
+    ],
+)
+def test_bad_controller_options_are_named(key: str, value: object, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_scenario("lecture-room", overrides={key: value})

@@ -469,3 +469,94 @@ def test_a_sweep_that_cannot_start_leaves_no_empty_result_folder(
     with pytest.raises(ConfigError, match="cannot connect"):
         run_sweep(spec, out=out, progress=False)
     assert len(load_results(out)) == 1
+
+
+# ------------------------------------------------- a dead worker, a script without a guard
+def test_a_dead_worker_is_reported_once_without_dask_log_lines(tmp_path: Path) -> None:
+    # in a process of its own: under pytest, Dask's log lines go to pytest's log capture
+    args = ["sweep", "--scenarios", "a", "--seeds", "0-3", "--duration", "1"]
+    args += ["--set", "synthetic.crash_seed=2", "--episode-fn", SYNTH, "--workers", "2"]
+    args += ["--out", str(tmp_path / "s"), "--no-progress"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "focusnav", *args], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 1, proc.stderr
+    err = proc.stderr
+    assert "failed: a seed=2" in err and "KilledWorker" in err
+    assert " - ERROR - " not in err and "Traceback" not in err  # Dask's log lines
+
+
+def test_a_script_without_a_main_guard_gets_one_clear_error(tmp_path: Path) -> None:
+    script = tmp_path / "unguarded.py"
+    script.write_text(
+        "from focusnav.sweep import SweepSpec, run_sweep\n"
+        f"spec = SweepSpec(['a'], range(2), 1.0, fn={SYNTH!r})\n"
+        f"run_sweep(spec, out={str(tmp_path / 'out')!r}, workers=1, progress=False)\n",
+        encoding="utf-8",
+    )
+    proc = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode != 0
+    assert "if __name__ == '__main__':" in proc.stderr
+    # one line from the worker that refused to start, and the parent's FocusnavError;
+    # not multiprocessing's bootstrapping RuntimeError, not the nanny's log tracebacks
+    assert "FocusnavError: could not start the sweep's 1 Dask worker" in proc.stderr
+    assert "bootstrapping phase" not in proc.stderr and "distributed.nanny" not in proc.stderr
+    assert not (tmp_path / "out" / "results.parquet").exists()
+
+
+# --------------------------------------------------- the sweep API's argument types
+@pytest.mark.parametrize(
+    ("args", "kwargs", "match"),
+    [
+        ((["doorway"], [0], True), {}, r"duration_s: expected seconds > 0, got True"),
+        ((["doorway"], [0], "60"), {}, r"duration_s: expected seconds > 0, got '60'"),
+        ((["doorway"], 4, 60), {}, r"seeds: expected a sequence of integers .* got 4"),
+        ((["doorway"], None, 60), {}, r"seeds: expected a sequence"),
+        ((None, [0], 60), {}, r"scenarios: expected a list of scenario names"),
+        (
+            (["doorway"], [0], 60),
+            {"params": [("rig.height_m", [0.7])]},
+            r"params: expected a mapping",
+        ),
+        ((["doorway"], [0], 60), {"fn": 5}, r"fn: expected 'module:function'"),
+    ],
+)
+def test_sweep_spec_argument_types(args: tuple, kwargs: dict, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        SweepSpec(*args, **kwargs)
+
+
+def test_sweep_spec_takes_numpy_and_a_seed_range_text() -> None:
+    import numpy as np
+
+    assert SweepSpec(["doorway"], "0-3", 60).seeds == (0, 1, 2, 3)
+    spec = SweepSpec(["doorway"], np.arange(2), 60, {"rig.width_px": np.array([160, 320])})
+    assert spec.seeds == (0, 1) and spec.params == (("rig.width_px", (160, 320)),)
+
+
+def test_run_sweep_and_the_store_name_arguments_of_the_wrong_type(tmp_path: Path) -> None:
+    spec = SweepSpec(["a"], [0], 1.0, fn=SYNTH)
+    with pytest.raises(ConfigError, match="specs: expected a SweepSpec or a list of them"):
+        run_sweep("doorway", out=tmp_path)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"specs\[1\]: expected a SweepSpec"):
+        run_sweep([spec, "x"], out=tmp_path)  # type: ignore[list-item]
+    with pytest.raises(ConfigError, match="out: expected a folder path, got None"):
+        run_sweep(spec, out=None)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="--scheduler: expected an address"):
+        run_sweep(spec, out=tmp_path, scheduler=8786)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="expected the sweep's folder, got None"):
+        ResultStore(None)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="expected the sweep's folder, got None"):
+        load_results(None)  # type: ignore[arg-type]
+    store = ResultStore(tmp_path / "s")
+    with pytest.raises(InputError, match="expected a record"):
+        store.write({"status": "ok"})
+    with pytest.raises(InputError, match="expected a record"):
+        store.write([1, 2])  # type: ignore[arg-type]
+    with pytest.raises(InputError, match=r"column 'x': cannot store"):
+        store.write({"key": "0123456789abcdef", "x": object()})
+    with pytest.raises(InputError, match="keys: expected a set of episode keys"):
+        load_results(tmp_path / "s", keys=5)  # type: ignore[arg-type]
+    assert not (tmp_path / "results.parquet").exists()

@@ -159,6 +159,8 @@ def build_rig(args: argparse.Namespace) -> Rig:
         msg = str(exc)
         m = re.match(r"Rig\.(\w+)", msg)
         option = _OPTION.get(m.group(1), "rig") if m else "rig"
+        if "do not fit" in msg:  # a grid finer than the pixels: both options are to blame
+            option = "--resolution/--grid"
         raise InputError(f"{option}: {msg}") from None
     rows, cols = rig.grid
     if rig.height_px < _MIN_REGION * rows or rig.width_px < _MIN_REGION * cols:

@@ -241,6 +241,13 @@ class PaperController:
                     f"grid {tuple(int(x) for x in g)}; expected shape ({g[1]},) or "
                     f"({g[0]}, {g[1]})"
                 )
+            bottom = min(2, int(g[0])) * int(g[1])  # the dropoff test's cells
+            if self._dropoff_far is not None and self._dropoff_far >= bottom:
+                raise ConfigError(
+                    f"PaperController dropoff_far_cells: {self._dropoff_far} of the {bottom} "
+                    f"bottom-row cells of grid {tuple(int(x) for x in g)}: a dropoff needs more "
+                    "far cells than that, so the robot could never stop at one"
+                )
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -430,7 +437,13 @@ class PaperController:
     def _check_corridor(corridor: str | ArrayLike) -> str | NDArray[np.bool_]:
         if isinstance(corridor, str):
             return _choice("corridor", corridor, ("middle", "all"))
-        mask = np.asarray(corridor)
+        try:
+            mask = np.asarray(corridor)
+        except ValueError:  # ragged nested lists
+            raise ConfigError(
+                "PaperController corridor: expected 'middle', 'all' or a boolean mask of shape "
+                f"(cols,) or (rows, cols), got ragged rows {corridor!r}"
+            ) from None
         if mask.dtype != np.bool_ or mask.ndim not in (1, 2) or mask.size == 0:
             raise ConfigError(
                 "PaperController corridor: expected 'middle', 'all' or a boolean mask of shape "

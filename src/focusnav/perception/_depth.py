@@ -54,13 +54,14 @@ class DepthMap:
         Region sharpness of each image (nearest focus first), in the measure's units.
     margin : (rows, cols) ndarray of float64
         Winner over runner-up sharpness (>= 1; ``inf`` if the runner-up is 0); ``nan`` where
-        the cell is INVALID.
+        the cell is INVALID, or where no image has any sharpness (a textureless UNKNOWN cell).
     measure : str
         Focus measure used.
     grid : (int, int)
         ``(rows, cols)``.
 
-    The arrays are read-only. Maps compare by identity (compare ``labels`` with
+    The arrays are read-only (a map built by hand holds read-only copies of the arrays it
+    was given). Maps compare by identity (compare ``labels`` with
     ``numpy.array_equal`` for content).
     """
 
@@ -71,8 +72,16 @@ class DepthMap:
     grid: tuple[int, int]
 
     def __post_init__(self) -> None:
-        for a in (self.labels, self.sharpness, self.margin):
+        # copies, so that freezing them leaves the caller's arrays writeable
+        for name, dtype in (("labels", np.int8), ("sharpness", np.float64), ("margin", np.float64)):
+            try:
+                a = np.array(getattr(self, name), dtype=dtype)
+            except (TypeError, ValueError):
+                raise InputError(
+                    f"DepthMap {name}: expected an array of numbers, got {getattr(self, name)!r}"
+                ) from None
             a.flags.writeable = False
+            object.__setattr__(self, name, a)
 
     @classmethod
     def _trusted(
@@ -206,22 +215,45 @@ def _is_normalisation(obj: Any) -> bool:
 _SPLIT_HINT = "give one grey image per camera, or split a colour frame with focusnav.split_rgb"
 
 
+def _split_hint(shape: tuple[int, ...]) -> str:
+    if shape[-1] == 4:  # split_rgb takes three channels
+        return _SPLIT_HINT + " (drop the alpha channel first: frame[..., :3])"
+    return _SPLIT_HINT
+
+
 def _is_colour(shape: tuple[int, ...]) -> bool:
     return len(shape) == 3 and shape[-1] in (3, 4)
+
+
+def _looks_colour(shape: tuple[int, ...]) -> bool:
+    """An (n, H, W) array that is surely one (H, W, channels) colour frame: 3 or 4 "pixels"
+    wide, and 16 or more "images" of 16 or more rows (tiny stacks of tiny images stay
+    stacks: a test may well label 4 images of 3 x 3 px)."""
+    return _is_colour(shape) and shape[0] >= 16 and shape[1] >= 16
 
 
 def _too_many(shape: tuple[int, ...]) -> InputError:
     hint = ""
     if _is_colour(shape):
         hint = f"; an array of shape {shape} looks like one colour frame (H, W, channels): "
-        hint += _SPLIT_HINT
+        hint += _split_hint(shape)
     return InputError(f"images: at most 127 images fit an int8 label, got {shape[0]}{hint}")
+
+
+def _check_stack_array_kind(shape: tuple[int, ...]) -> None:
+    """Refuse an array that is one colour frame given as a stack."""
+    if _looks_colour(shape):
+        raise InputError(
+            f"images: an array of shape {shape} is one colour frame (H, W, channels), not a "
+            f"stack of {shape[0]} images {shape[2]} px wide: {_split_hint(shape)}"
+        )
 
 
 def _check_stack_array(images: NDArray[Any]) -> None:
     """The checks of :func:`check_images` for an (n, H, W) array, without making views."""
     _check_dtype("images", images.dtype)
     n = images.shape[0]
+    _check_stack_array_kind(images.shape)
     if n < 2:
         raise InputError(f"images: expected at least 2 images (nearest focus first), got {n}")
     if n > 127:
@@ -244,6 +276,7 @@ def check_images(images: Any) -> list[NDArray[Any]]:
                 f"images: expected a sequence of 2-D images or an (n, H, W) array, got an "
                 f"array of shape {images.shape}"
             )
+        _check_stack_array_kind(images.shape)
         _check_dtype("images", images.dtype)
         stack: list[NDArray[Any]] = list(images)
     elif isinstance(images, str | bytes) or not isinstance(images, Sequence):
@@ -254,9 +287,15 @@ def check_images(images: Any) -> list[NDArray[Any]]:
     else:
         stack = []
         for i, im in enumerate(images):
-            a = im if isinstance(im, np.ndarray) else np.asarray(im)
+            try:
+                a = im if isinstance(im, np.ndarray) else np.asarray(im)
+            except ValueError:  # ragged nested lists
+                raise InputError(
+                    f"images[{i}]: expected a 2-D image (rows of equal length), got a ragged "
+                    f"{type(im).__name__}"
+                ) from None
             if a.ndim != 2:
-                hint = f" (an (H, W, channels) colour frame: {_SPLIT_HINT})"
+                hint = f" (an (H, W, channels) colour frame: {_split_hint(a.shape)})"
                 raise InputError(
                     f"images[{i}]: expected a 2-D image, got shape {a.shape}"
                     + (hint if _is_colour(a.shape) else "")
@@ -546,4 +585,7 @@ def _classify(
         np.ascontiguousarray(bad, dtype=np.bool_),
         float(min_margin),
     )
-    return DepthMap(labels, sharp, margin, measure, grid)
+    sharp = np.asarray(sharp, dtype=np.float64)
+    for a in (labels, sharp, margin):  # arrays of this call alone: frozen, not copied
+        a.flags.writeable = False
+    return DepthMap._trusted(labels, sharp, margin, measure, grid)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -55,8 +55,20 @@ class GainNormalisation:
     offset: NDArray[np.float64]
 
     def __post_init__(self) -> None:
-        gain = np.array(self.gain, dtype=np.float64).reshape(-1)
-        offset = np.array(self.offset, dtype=np.float64).reshape(-1)
+        arrays = []
+        for name in ("gain", "offset"):
+            raw = getattr(self, name)
+            try:
+                a = np.array(raw, dtype=np.float64)
+            except (TypeError, ValueError):
+                a = None
+            bad_kind = np.asarray(raw).dtype.kind not in "iuf" if a is not None else True
+            if a is None or bad_kind or a.ndim != 1:
+                raise ConfigError(
+                    f"GainNormalisation.{name}: expected one number per camera, got {raw!r}"
+                )
+            arrays.append(a)
+        gain, offset = arrays
         if gain.size < 2 or gain.shape != offset.shape:
             raise ConfigError(
                 f"GainNormalisation: expected gain and offset of equal length >= 2, got "
@@ -80,7 +92,9 @@ class GainNormalisation:
     @classmethod
     def identity(cls, n: int) -> GainNormalisation:
         """No correction for ``n`` cameras."""
-        return cls(gain=np.ones(n), offset=np.zeros(n))
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 2:
+            raise ConfigError(f"GainNormalisation.identity: expected n >= 2 cameras, got {n!r}")
+        return cls(gain=np.ones(int(n)), offset=np.zeros(int(n)))
 
     # ------------------------------------------------------------------ fitting
     @classmethod
@@ -133,8 +147,16 @@ class GainNormalisation:
             raise ConfigError(
                 f"min_correlation: expected a correlation in [-1, 1], got {min_correlation!r}"
             )
+        mcf = max_clipped_fraction
+        if isinstance(mcf, bool) or not isinstance(mcf, int | float) or not 0 <= mcf <= 1:
+            raise ConfigError(f"max_clipped_fraction: expected a fraction in [0, 1], got {mcf!r}")
         if isinstance(frames, np.ndarray) and frames.ndim == 3:
             frames = [frames]
+        if isinstance(frames, str | bytes) or not isinstance(frames, Sequence | np.ndarray):
+            raise InputError(
+                f"frames: expected a sequence of (n, H, W) stacks, got {type(frames).__name__}"
+                + (" (make a list of it first)" if isinstance(frames, Iterator) else "")
+            )
         if len(frames) == 0:
             raise InputError("frames: expected at least one (n, H, W) stack, got none")
         means: list[NDArray[np.float64]] = []
@@ -234,8 +256,20 @@ class GainNormalisation:
         }
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the correction as JSON."""
-        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+        """Write the correction as JSON.
+
+        Raises
+        ------
+        InputError
+            A path that is not a file path, or a file that cannot be written (naming it).
+        """
+        if not isinstance(path, str | os.PathLike):
+            raise InputError(f"path: expected a file path, got {path!r}")
+        p = Path(path)
+        try:
+            p.write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+        except OSError as exc:
+            raise InputError(f"{p}: cannot write the gain normalisation: {exc}") from None
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> GainNormalisation:
@@ -248,6 +282,8 @@ class GainNormalisation:
         ConfigError
             Not a focusnav gain normalisation, or bad values.
         """
+        if not isinstance(path, str | os.PathLike):
+            raise InputError(f"path: expected a file path, got {path!r}")
         p = Path(path)
         try:
             data = json.loads(p.read_text(encoding="utf-8"))
@@ -260,10 +296,19 @@ class GainNormalisation:
         missing = {"gain", "offset"} - set(data)
         if missing:
             raise ConfigError(f"{p}: missing key(s) {', '.join(sorted(missing))}")
-        try:
-            return cls(
-                gain=np.asarray(data["gain"], float), offset=np.asarray(data["offset"], float)
+        if data.get("version", 1) != 1:  # a hand-written file may leave it out
+            raise ConfigError(
+                f"{p}: version {data.get('version')!r} of the gain normalisation format; this "
+                "focusnav reads version 1"
             )
+        for key in ("gain", "offset"):
+            vals = data[key]
+            if not isinstance(vals, list) or not all(
+                isinstance(x, int | float) and not isinstance(x, bool) for x in vals
+            ):
+                raise ConfigError(f"{p}: {key}: expected a list of numbers, got {vals!r}")
+        try:
+            return cls(gain=data["gain"], offset=data["offset"])
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{p}: {exc}") from None
 

@@ -10,11 +10,14 @@ could not stop inside the close band.
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from focusnav._util import ConfigError, did_you_mean
 
@@ -170,6 +173,10 @@ class SafetyConfig:
     expected_floor: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
+        for f in fields(self):  # NumPy numbers (np.float32(0.25), np.int64(2)) as Python ones
+            v = getattr(self, f.name)
+            if isinstance(v, np.generic) and not isinstance(v, np.bool_):
+                object.__setattr__(self, f.name, v.item())
         for name in (
             "cycle_s",
             "frame_timeout_s",
@@ -283,12 +290,18 @@ class SafetyConfig:
     @classmethod
     def from_toml(cls, path: str | Path) -> SafetyConfig:
         """Load from a TOML file: either flat keys or a ``[safety]`` table."""
+        if not isinstance(path, str | os.PathLike):
+            raise ConfigError(f"safety configuration: expected a file path, got {path!r}")
         p = Path(path)
         try:
             with p.open("rb") as fh:
                 data = tomllib.load(fh)
         except FileNotFoundError:
             raise ConfigError(f"{p}: safety configuration file not found") from None
+        except IsADirectoryError:
+            raise ConfigError(f"{p}: is a folder, not a safety configuration file") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{p}: not valid TOML (not UTF-8 text: {exc})") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{p}: not valid TOML: {exc}") from None
         if "safety" in data:
@@ -310,10 +323,12 @@ class SafetyConfig:
         """The close band in metres: ``close_band_m`` or the rig's near crossover."""
         if self.close_band_m is not None:
             return float(self.close_band_m)
-        if rig is None:
-            from focusnav.rig import Rig
+        from focusnav.rig import Rig
 
+        if rig is None:
             rig = Rig()
+        elif not isinstance(rig, Rig):
+            raise ConfigError(f"rig: expected a focusnav.Rig, got {rig!r}")
         return float(rig.crossovers_m()[0])
 
     def stopping_budget(self, rig: Rig | None = None) -> StoppingBudget:

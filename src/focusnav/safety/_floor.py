@@ -22,8 +22,8 @@ def expected_floor_labels(rig: Rig) -> tuple[int, ...]:
     """
     method = getattr(rig, "floor_labels", None)
     if callable(method):
-        labels = method()
-        return tuple(int(x) for x in labels)
+        labels = method()  # -1 where the row sees no floor: far, as documented above
+        return tuple(max(int(x), 0) for x in labels)
     rows, _ = rig.grid
     h_px = rig.height_px
     cam = rig.n_cameras // 2

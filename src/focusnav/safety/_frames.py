@@ -27,6 +27,16 @@ class StackProblem(Exception):
         self.camera = camera
 
 
+def _dtype_message(name: str, dtype: np.dtype[Any]) -> str:
+    native = dtype.newbyteorder("=")
+    if native != dtype and native in ACCEPTED_DTYPES:
+        return (
+            f"{name}: {native.name} in non-native byte order ({dtype.str}); convert it with "
+            f"images.astype(images.dtype.newbyteorder('='))"
+        )
+    return f"{name}: unsupported dtype {dtype.name}; expected uint8, uint16, float32 or float64"
+
+
 def as_stack(
     images: NDArray[Any] | Sequence[NDArray[Any]], *, n_cameras: int, grid: tuple[int, int]
 ) -> NDArray[Any]:
@@ -43,11 +53,7 @@ def as_stack(
     if isinstance(images, np.ndarray):
         arr = images
         if arr.dtype not in ACCEPTED_DTYPES:
-            raise StackProblem(
-                "dtype",
-                f"images: unsupported dtype {arr.dtype.name}; expected "
-                "uint8, uint16, float32 or float64",
-            )
+            raise StackProblem("dtype", _dtype_message("images", arr.dtype))
         if arr.ndim != 3:
             raise StackProblem(
                 "bad_input",
@@ -64,12 +70,7 @@ def as_stack(
                     camera=i,
                 )
             if f.dtype not in ACCEPTED_DTYPES:
-                raise StackProblem(
-                    "dtype",
-                    f"images[{i}]: unsupported dtype {f.dtype.name}; "
-                    "expected uint8, uint16, float32 or float64",
-                    camera=i,
-                )
+                raise StackProblem("dtype", _dtype_message(f"images[{i}]", f.dtype), camera=i)
             if f.ndim != 2:
                 raise StackProblem(
                     "bad_input",
@@ -98,8 +99,15 @@ def as_stack(
         )
     n, h, w = arr.shape
     if n != n_cameras:
+        hint = ""
+        if w in (3, 4) and n >= 16 and h >= 16:
+            hint = (
+                f"; an array of shape {arr.shape} is one colour frame (H, W, channels): split "
+                "it with focusnav.split_rgb"
+            )
         raise StackProblem(
-            "bad_input", f"images: expected {n_cameras} cameras (nearest focus first), got {n}"
+            "bad_input",
+            f"images: expected {n_cameras} cameras (nearest focus first), got {n}{hint}",
         )
     rows, cols = grid
     if h == 0 or w == 0:

@@ -72,7 +72,7 @@ FAULT_KINDS: dict[str, str] = {
     "monitor_error": "an exception inside the safety layer itself",
     "bad_depth": "a depth map of the wrong shape or type",
     "nonfinite_command": "the controller returned a NaN or Inf command",
-    "clock": "non-finite or backwards time",
+    "clock": "non-finite or backwards time, or frame stamps later than now",
 }
 
 #: The lens-obstruction threshold ``sharpness_ratio`` is a ratio of ``sad`` sharpness. A
@@ -80,6 +80,11 @@ FAULT_KINDS: dict[str, str] = {
 #: scenarios' bare floors the near camera's ``tenengrad`` is 0.066-0.09x the others' where
 #: its ``sad`` is 0.43-0.64x, so it is judged against the ratio squared.
 _RATIO_POWER: dict[str, int] = {"tenengrad": 2}
+
+
+#: How much later than ``t`` a frame stamp may be (s): float rounding of stamps and times
+#: converted from integer nanoseconds at epoch scale (~0.2 us), not a real clock offset.
+_FUTURE_TOLERANCE_S = 1e-6
 
 
 @dataclass(frozen=True)
@@ -111,19 +116,35 @@ class Decision:
     events: tuple[str, ...]
 
 
+def _is_number(x: Any) -> bool:
+    """A real number (Python or NumPy, 0-d array included), not a bool or a string."""
+    if isinstance(x, np.ndarray) and x.ndim == 0:
+        x = x[()]
+    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)
+
+
 def clamp_command(
     v: Any, omega: Any, *, v_min: float, v_max: float, omega_max: float, reason: str
 ) -> tuple[Command, bool]:
     """``(Command within limits, finite)``; a non-finite or non-numeric input gives a stop.
 
     The returned command always satisfies ``v_min <= v <= v_max`` and
-    ``|omega| <= omega_max``. ``finite`` is False when either input was not a finite number,
-    in which case the command is ``(0, 0)``.
+    ``|omega| <= omega_max``. ``finite`` is False when either input was not a finite real
+    number (NaN, Inf, a bool, a string, None), in which case the command is ``(0, 0)``.
+
+    Raises
+    ------
+    ConfigError
+        When the limits do not satisfy ``0 <= v_min <= v_max`` and ``omega_max >= 0``.
     """
-    try:
-        fv, fo = float(v), float(omega)
-    except (TypeError, ValueError):
+    if not (0 <= v_min <= v_max and omega_max >= 0):
+        raise ConfigError(
+            "clamp_command: expected limits 0 <= v_min <= v_max and omega_max >= 0, got "
+            f"v_min={v_min!r}, v_max={v_max!r}, omega_max={omega_max!r}"
+        )
+    if not (_is_number(v) and _is_number(omega)):  # a bool or a string is no speed
         return Command(0.0, 0.0, "nonfinite_command"), False
+    fv, fo = float(v), float(omega)
     if not (math.isfinite(fv) and math.isfinite(fo)):
         return Command(0.0, 0.0, "nonfinite_command"), False
     fv = min(max(fv, v_min), v_max)
@@ -172,6 +193,10 @@ class SafetyMonitor:
         cfg = SafetyConfig() if config is None else config
         if not isinstance(cfg, SafetyConfig):
             raise ConfigError(f"config: expected a SafetyConfig, got {type(cfg).__name__}")
+        from focusnav.rig import Rig
+
+        if rig is not None and not isinstance(rig, Rig):
+            raise ConfigError(f"SafetyMonitor: rig: expected a focusnav.Rig, got {rig!r}")
         self.config = cfg
         self.rig = rig
         self.budget = cfg.check_stopping(rig)
@@ -192,8 +217,13 @@ class SafetyMonitor:
                 f"SafetyMonitor: n_cameras must be an integer >= 2, got {n_cameras!r}"
             )
         self.n_cameras = int(n_cameras)
-        g = tuple(grid)
-        if len(g) != 2 or not all(isinstance(x, int | np.integer) and x >= 1 for x in g):
+        try:
+            g = tuple(grid)
+        except TypeError:
+            g = ()
+        if len(g) != 2 or not all(
+            isinstance(x, int | np.integer) and not isinstance(x, bool) and x >= 1 for x in g
+        ):
             raise ConfigError(f"SafetyMonitor: grid must be (rows, cols) >= 1, got {grid!r}")
         self.grid: tuple[int, int] = (int(g[0]), int(g[1]))
         rows, cols = self.grid
@@ -205,6 +235,14 @@ class SafetyMonitor:
         if cfg.corridor_cols is not None and cfg.corridor_cols[1] > cols:
             raise ConfigError(
                 f"safety.corridor_cols: {cfg.corridor_cols} exceeds the grid's {cols} columns"
+            )
+        c0, c1 = cfg.corridor_cols if cfg.corridor_cols is not None else (0, cols)
+        corridor_cells = cfg.corridor_rows * (c1 - c0)
+        if cfg.unknown_stop_cells > corridor_cells:
+            raise ConfigError(
+                f"safety.unknown_stop_cells: {cfg.unknown_stop_cells} is more than the "
+                f"{corridor_cells} cells of the forward corridor ({cfg.corridor_rows} rows x "
+                f"{c1 - c0} columns), so the corridor could never stop the robot"
             )
         floor: tuple[int, ...] | None
         if expected_floor is not None:
@@ -398,6 +436,16 @@ class SafetyMonitor:
                 f"stamps spread {spread * 1e3:.1f} ms > slop "
                 f"{cfg.sync_slop_s * 1e3:.1f} ms: {st.tolist()}",
             )
+        if st.max() > t + _FUTURE_TOLERANCE_S:
+            # a stamp later than now: the stamps are on another clock, and the frame's age
+            # (t - stamp) would read negative and hide any latency
+            self._latch(
+                t,
+                "clock",
+                f"stamps {st.tolist()} are later than now (t = {t!r}): the stamps and t must "
+                "come from one clock",
+            )
+            return None
         self._last_stamps = st
         self._frame_age = float(t - st.min())
         # --- shape / dtype against the first accepted stack
@@ -642,7 +690,8 @@ class SafetyMonitor:
             controller did not run this cycle.
         compute_s : float, s
             Processing time of this cycle (added to the frame age when
-            ``config.count_compute_latency``).
+            ``config.count_compute_latency``; then a value that is not a finite number
+            latches ``latency``, since the age is unknown).
         """
         cfg = self.config
         t = float(t) if _finite(t) else (self._last_t or 0.0)
@@ -665,8 +714,21 @@ class SafetyMonitor:
                     f"omega={getattr(raw, 'omega', None)!r}",
                 )
         if self._fresh:
-            age = self._frame_age + (max(compute_s, 0.0) if cfg.count_compute_latency else 0.0)
-            if age > cfg.latency_budget_s:
+            extra = 0.0
+            if cfg.count_compute_latency:
+                if _is_number(compute_s) and math.isfinite(float(compute_s)):
+                    extra = max(float(compute_s), 0.0)
+                else:  # an unknown compute time could hide any latency
+                    extra = math.inf
+            age = self._frame_age + extra
+            if not math.isfinite(extra):
+                self._latch(
+                    t,
+                    "latency",
+                    f"compute_s={compute_s!r} is not a finite number of seconds, so the frame "
+                    "age at the decision is unknown",
+                )
+            elif age > cfg.latency_budget_s:
                 self._latch(
                     t,
                     "latency",

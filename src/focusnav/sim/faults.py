@@ -229,6 +229,9 @@ def parse_faults(items: Iterable[str | Mapping[str, Any]]) -> list[FaultSpec]:
             kind = d.pop("kind", None)
             if not isinstance(kind, str):
                 raise ConfigError(f"faults[{i}]: expected a 'kind' string, got {kind!r}")
+            for key, value in d.items():  # a table's values are typed (text is for --fault)
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    raise ConfigError(f"faults[{i}].{key}: expected a number, got {value!r}")
             out.append(make_fault(kind, where=f"faults[{i}]", **d))
         else:
             raise ConfigError(f"faults[{i}]: expected 'KIND:key=value' or a table, got {item!r}")

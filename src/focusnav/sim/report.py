@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -22,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from focusnav._util import check_out_dir
+from focusnav._util import InputError, check_out_dir
 from focusnav.sim.primitives import Box, Cylinder, Primitive
 from focusnav.sim.world import World
 
@@ -408,9 +409,23 @@ def write_report(result: SimResult, out: str | Path, *, movie: bool = True) -> d
     -------
     dict of str to Path
         The files written.
+
+    Raises
+    ------
+    InputError
+        ``result`` is not a :class:`~focusnav.sim.SimResult`, or ``out`` is no folder path
+        or cannot be made or written (checked before anything is written).
     """
-    d = Path(out)
-    d.mkdir(parents=True, exist_ok=True)
+    from focusnav.sim.run import SimResult
+
+    if not isinstance(result, SimResult):
+        raise InputError(
+            f"result: expected the SimResult that focusnav.sim.simulate returned, got "
+            f"{type(result).__name__}"
+        )
+    if not isinstance(out, str | os.PathLike):
+        raise InputError(f"out: expected a folder path, got {out!r}")
+    d = check_out_dir(out, what="out", files=REPORT_FILES)
     files = {"metrics": d / "metrics.json", "topdown": d / "topdown.png", "strip": d / "strip.png"}
     gif = d / "run.gif"
     if not (movie and result.movie) and gif.is_file():

@@ -37,9 +37,8 @@ from focusnav.sim.people import Crowd
 from focusnav.sim.robot import RobotState, step_robot
 from focusnav.sim.scenarios import (
     Scenario,
-    _check_rig_for_loop,
     check_duration,
-    check_start,
+    check_scenario,
     load_scenario,
 )
 
@@ -121,10 +120,9 @@ def _build_pipeline(scenario: Scenario, pipeline: Any) -> Any:
     except ImportError as exc:  # pragma: no cover - the runtime ships with the package
         raise ConfigError(f"the closed loop needs focusnav.runtime.Pipeline: {exc}") from None
     from focusnav import PaperController
+    from focusnav.sim.scenarios import controller_kwargs
 
-    controller = PaperController(
-        period_s=scenario.robot.cycle_s, n_labels=max(scenario.rig.n_cameras, 3)
-    )
+    controller = PaperController(**controller_kwargs(scenario))
     from focusnav.safety import SafetyConfig, SafetyMonitor
 
     r = scenario.robot
@@ -260,11 +258,25 @@ def simulate(
             "simulate: overrides apply to a scenario name or path, not a loaded Scenario"
         )
     else:  # built in Python: the checks the file path makes when it is loaded
-        pre = f"{scenario.source}: " if scenario.source else ""
-        _check_rig_for_loop(scenario.rig, pre)
-        check_start(scenario.world, scenario.robot, source=scenario.source)
+        check_scenario(scenario)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ConfigError(f"simulate: seed: expected an integer >= 0, got {seed!r}")
+    for name, count in (("snapshots", snapshots), ("movie_frames", movie_frames)):
+        if isinstance(count, bool) or not isinstance(count, int | np.integer) or count < 0:
+            raise ConfigError(f"simulate: {name}: expected an integer >= 0, got {count!r}")
+    # the hooks are called after the first frame: a wrong one would fail only then
+    for name, obj, method in (
+        ("pipeline", pipeline, "step"),
+        ("renderer", renderer, "render"),
+        ("recorder", recorder, "cycle"),
+    ):
+        if obj is not None and not callable(getattr(obj, method, None)):
+            raise ConfigError(
+                f"simulate: {name}: expected an object with a {method}() method, got "
+                f"{type(obj).__name__}"
+            )
+    if on_cycle is not None and not callable(on_cycle):
+        raise ConfigError(f"simulate: on_cycle: expected a callable (k, t), got {on_cycle!r}")
     if duration_s is None:
         T = scenario.duration_s
     else:

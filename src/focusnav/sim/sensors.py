@@ -352,12 +352,13 @@ class SimHooks:
     ) -> None:
         from focusnav.control._paper import PaperController
         from focusnav.control.goal import GoalSeekingController
+        from focusnav.sim.scenarios import controller_kwargs
 
         self.rig: Rig = scenario.rig
         self.cycle_s = float(scenario.robot.cycle_s)
         self.name = sensor
         self.sensor: Sensor | None = None if sensor == "dff" else make_sensor(sensor, rig=self.rig)
-        paper = PaperController(period_s=self.cycle_s, n_labels=max(self.rig.n_cameras, 3))
+        paper = PaperController(**controller_kwargs(scenario))
         self.goal: GoalSeekingController | None = None
         self.controller: Any = paper
         if goal is not None:

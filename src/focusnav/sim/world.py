@@ -191,7 +191,8 @@ class PersonSpec:
             _rect(self.area, f"{who}: area")
         if self.goal is not None:
             _point(self.goal, f"{who}: goal")
-        _material(self.material, "cloth")
+        # a texture name becomes its Material, as in the builder's other calls
+        object.__setattr__(self, "material", _material(self.material, "cloth"))
 
 
 @dataclass(frozen=True)
@@ -215,6 +216,13 @@ class CrowdSpec:
         _rect(self.area, "crowd: area")
         if not self.mix:
             raise ConfigError("crowd: mix: expected positive weights for at least one behaviour")
+        if isinstance(self.mix, str) or not all(
+            isinstance(item, tuple | list) and len(item) == 2 for item in self.mix
+        ):
+            raise ConfigError(
+                "crowd: mix: expected behaviours and their weights, e.g. {'herd': 1.0} or "
+                f"(('herd', 1.0),), got {self.mix!r}"
+            )
         for b, w in self.mix:
             if b not in BEHAVIOURS:
                 raise ConfigError(
@@ -267,6 +275,7 @@ class RingSpec:
                 f"ring: radius_m: children (radius {self.child_radius_m} m) overlap on a ring "
                 f"of radius {self.radius_m} m"
             )
+        object.__setattr__(self, "material", _material(self.material, "cloth"))
 
 
 # ----------------------------------------------------------------------------- world
@@ -560,6 +569,12 @@ class WorldBuilder:
         height = _num(height, f"wall {name!r}: height", positive=True)
         z0 = _num(z0, f"wall {name!r}: z0")
         light = _num(light, f"wall {name!r}: light", nonneg=True)
+        if doorways is None:
+            doorways = ()
+        if isinstance(doorways, str) or not isinstance(doorways, Sequence):
+            raise ConfigError(
+                f"wall {name!r}: doorways: expected a list of (at, width) pairs, got {doorways!r}"
+            )
         doors = []
         for i, d in enumerate(doorways):
             a, w = _point(d, f"wall {name!r}: doorways[{i}]")

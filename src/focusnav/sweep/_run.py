@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import logging
+import multiprocessing
 import os
 import signal
 import socket
@@ -150,12 +151,15 @@ def cluster(workers: int | None = None, scheduler: str | None = None) -> Iterato
     """A Dask ``Client``: on a new ``LocalCluster`` of ``workers`` processes (1 thread each;
     default one per core), or connected to the scheduler at ``scheduler``; closed on exit.
     """
+    _refuse_in_spawned_worker()
     _check_workers(workers)
     if scheduler is not None and workers is not None:
         raise ConfigError("give either --workers (a LocalCluster) or --scheduler, not both")
     distributed = require("distributed")
     if scheduler is not None:
-        if not scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://", "ws://")):
+        if not isinstance(scheduler, str) or not scheduler.startswith(
+            ("tcp://", "tls://", "inproc://", "ucx://", "ws://")
+        ):
             raise ConfigError(
                 f"--scheduler: expected an address like tcp://HOST:8786, got {scheduler!r}"
             )
@@ -198,18 +202,46 @@ def cluster(workers: int | None = None, scheduler: str | None = None) -> Iterato
         ),
         _sigint_ignored(),
     ):
-        cluster = distributed.LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            # ":0", not None: with None the scheduler still binds its HTTP routes to 8787
-            # and warns (an error under our warning filters) when another cluster holds it.
-            dashboard_address=":0",
-            silence_logs=logging.ERROR,
-            memory_limit=0,  # episodes are CPU-bound; no spilling or memory-based pausing
-        )
+        try:
+            cluster = distributed.LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                # ":0", not None: with None the scheduler still binds its HTTP routes to 8787
+                # and warns (an error under our warning filters) when another cluster holds it.
+                dashboard_address=":0",
+                # CRITICAL: a worker that dies, or cannot start, is reported by the sweep
+                # (its episode's error column, the summary) and by the error below; Dask's
+                # own ERROR lines beside that only repeated it as log lines and tracebacks.
+                silence_logs=logging.CRITICAL,
+                memory_limit=0,  # episodes are CPU-bound; no spilling or memory-based pausing
+            )
+        except RuntimeError as exc:  # distributed: "Nanny failed to start."
+            raise FocusnavError(
+                f"could not start the sweep's {n} Dask worker process(es) ({exc}); "
+                f"{_MAIN_GUARD_HINT}"
+            ) from None
     with cluster, distributed.Client(cluster) as client:
         yield client
+
+
+_MAIN_GUARD_HINT = (
+    "a script that runs a sweep on a LocalCluster must do so under "
+    "`if __name__ == '__main__':` (each worker process starts by importing the script)"
+)
+
+
+def _refuse_in_spawned_worker() -> None:
+    """Stop a worker process that is importing a script which starts a sweep at import.
+
+    Dask starts its workers with multiprocessing's *spawn*, which first imports the
+    parent's ``__main__`` script. A script that calls :func:`run_sweep` at module level
+    would, in each worker, run the sweep again (its store checks included) and then fail
+    deep in multiprocessing. Exit that worker with one line instead; the parent then
+    reports the same hint (:func:`cluster`).
+    """
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        raise SystemExit(f"focusnav: error: a sweep worker cannot start: {_MAIN_GUARD_HINT}")
 
 
 def dask_setup(worker: Any) -> None:
@@ -363,11 +395,24 @@ def run_sweep(
         imported, or (for the simulator) a scenario or parameter value it cannot load
         (checked once here, before any episode runs: :func:`check_simulator_inputs`).
     """
+    _refuse_in_spawned_worker()
     t0 = time.perf_counter()
     _check_workers(workers)
     if scheduler is not None and workers is not None:
         raise ConfigError("give either --workers (a LocalCluster) or --scheduler, not both")
-    spec_list = [specs] if isinstance(specs, SweepSpec) else list(specs)
+    if isinstance(specs, SweepSpec):
+        spec_list = [specs]
+    elif isinstance(specs, str | bytes | Mapping) or not isinstance(specs, Sequence | Iterator):
+        raise ConfigError(
+            f"run_sweep: specs: expected a SweepSpec or a list of them, got {specs!r}"
+        )
+    else:
+        spec_list = list(specs)
+        for i, spec in enumerate(spec_list):
+            if not isinstance(spec, SweepSpec):
+                raise ConfigError(f"run_sweep: specs[{i}]: expected a SweepSpec, got {spec!r}")
+    if not isinstance(out, str | os.PathLike):
+        raise ConfigError(f"run_sweep: out: expected a folder path, got {out!r}")
     check_out_dir(out, create=False)
     for spec in spec_list:  # before anything is written
         resolve_episode_fn(spec.fn)

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from focusnav._util import ConfigError, InputError, did_you_mean
 
 __all__ = [
@@ -199,13 +201,26 @@ class SweepSpec:
     ) -> None:
         if isinstance(scenarios, str):
             scenarios = [s for s in scenarios.split(",") if s]
+        if not isinstance(scenarios, Iterable) or isinstance(scenarios, bytes | Mapping):
+            raise ConfigError(
+                f"sweep scenarios: expected a list of scenario names, got {scenarios!r}"
+            )
         scen = tuple(str(s).strip() for s in scenarios)
         if not scen or any(not s for s in scen):
             raise ConfigError(f"sweep scenarios: expected one or more names, got {scenarios!r}")
         if len(set(scen)) != len(scen):
             raise ConfigError(f"sweep scenarios: expected no repeats, got {list(scen)!r}")
+        if isinstance(seeds, str):
+            seeds = parse_seeds(seeds)  # "0-3", as on the command line
+        if not isinstance(seeds, Iterable) or isinstance(seeds, bytes | Mapping):
+            raise ConfigError(
+                f"sweep seeds: expected a sequence of integers >= 0 such as range(4) or "
+                f"'0-3', got {seeds!r}"
+            )
         seed_list = []
         for s in seeds:
+            if isinstance(s, np.integer):
+                s = int(s)
             if isinstance(s, bool) or not isinstance(s, int) or s < 0:
                 raise ConfigError(f"sweep seeds: expected integers >= 0, got {s!r}")
             seed_list.append(int(s))
@@ -213,6 +228,8 @@ class SweepSpec:
             raise ConfigError("sweep seeds: expected at least one seed, got none")
         if len(set(seed_list)) != len(seed_list):
             raise ConfigError(f"sweep seeds: expected no repeats, got {seed_list!r}")
+        if isinstance(duration_s, bool | str | bytes):  # float() would take True and "60"
+            raise ConfigError(f"sweep duration_s: expected seconds > 0, got {duration_s!r}")
         try:
             dur = float(duration_s)
         except (TypeError, ValueError):
@@ -224,8 +241,15 @@ class SweepSpec:
         from focusnav.sim.scenarios import check_duration
 
         check_duration(dur, "sweep duration_s")  # the simulator's limit per episode
+        if params is not None and not isinstance(params, Mapping):
+            raise ConfigError(
+                f"sweep params: expected a mapping of parameter names to values, such as "
+                f"{{'rig.height_m': [0.7, 0.82]}}, got {params!r}"
+            )
+        if not isinstance(fn, str):
+            raise ConfigError(f"sweep fn: expected 'module:function', got {fn!r}")
         plist: list[tuple[str, tuple[ParamValue, ...]]] = []
-        for name, values in sorted((params or {}).items()):
+        for name, values in sorted((params or {}).items(), key=lambda kv: str(kv[0])):
             if not isinstance(name, str) or not _KEY_RE.match(name):
                 raise ConfigError(
                     f"sweep parameter name: expected a dotted name like 'rig.height_m', "
@@ -301,6 +325,8 @@ def _check_value(name: str, v: Any) -> ParamValue:
 
 
 def _check_scalar(name: str, v: Any) -> bool | int | float | str:
+    if isinstance(v, np.generic) and not isinstance(v, np.str_ | np.bytes_):
+        v = v.item()  # NumPy numbers and booleans as Python ones
     if isinstance(v, bool | int | str):
         return v
     if isinstance(v, float):
@@ -324,6 +350,8 @@ def parse_seeds(text: str | int | Sequence[int]) -> list[int]:
     if isinstance(text, int):
         return [text]
     if not isinstance(text, str):
+        if not isinstance(text, Iterable) or isinstance(text, bytes | Mapping):
+            raise ConfigError(f"seeds: expected e.g. '0-9' or '0,3,5-7', got {text!r}")
         return list(text)  # SweepSpec checks each one
     out: list[int] = []
     for part in text.split(","):

@@ -25,7 +25,7 @@ import json
 import math
 import os
 import re
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -171,6 +171,8 @@ class ResultStore:
     """
 
     def __init__(self, out: str | Path) -> None:
+        if not isinstance(out, str | os.PathLike):
+            raise InputError(f"ResultStore: expected the sweep's folder, got {out!r}")
         self.out = check_out_dir(out)
         self.path = self.out / RESULTS_NAME
         if self.path.exists() and not self.path.is_dir():
@@ -227,6 +229,11 @@ class ResultStore:
         """
         pa = require("pyarrow")
         pq = require("pyarrow.parquet")
+        if not isinstance(record, Mapping) or "key" not in record:
+            raise InputError(
+                "ResultStore.write: expected a record (a mapping with the episode's 'key', as "
+                f"focusnav.sweep.record_for makes), got {record!r}"
+            )
         key = str(record["key"])
         if not re.fullmatch(r"[0-9a-f]{16}", key):
             raise InputError(f"ResultStore.write: bad episode key {key!r}")
@@ -234,8 +241,13 @@ class ResultStore:
         for name, value in record.items():
             if value is None:
                 columns[name] = pa.array([None], type=pa.string())
-            else:
+                continue
+            try:
                 columns[name] = pa.array([value])
+            except (pa.ArrowInvalid, pa.ArrowTypeError, TypeError) as exc:
+                raise InputError(
+                    f"ResultStore.write: column {name!r}: cannot store {value!r} ({exc})"
+                ) from None
         table = pa.table(columns)
         final = self.part_path(key)
         tmp = self.path / f".tmp-{key}-{os.getpid()}.parquet"
@@ -290,6 +302,10 @@ def load_results(out: str | Path, *, keys: set[str] | None = None) -> pd.DataFra
     """
     if isinstance(keys, str):
         keys = {keys}  # one key, not its letters
+    if keys is not None and not isinstance(keys, Iterable):
+        raise InputError(f"load_results: keys: expected a set of episode keys, got {keys!r}")
+    if not isinstance(out, str | os.PathLike):
+        raise InputError(f"load_results: expected the sweep's folder, got {out!r}")
     pd = require("pandas")
     pq = require("pyarrow.parquet")
     p = Path(out)

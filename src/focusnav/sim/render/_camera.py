@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,7 +11,7 @@ from numpy.typing import NDArray
 
 from focusnav._util import ConfigError
 from focusnav.rig import Rig
-from focusnav.sim.primitives import Box, Cylinder, Scene
+from focusnav.sim.primitives import Box, Cylinder, Material, Scene
 from focusnav.sim.textures import texture_index
 
 __all__ = ["Camera", "PackedScene", "cameras", "pack_scene"]
@@ -140,20 +141,43 @@ class PackedScene:
         return int(self.boxes.shape[0] + self.cyls.shape[0])
 
 
+def _real(x: object) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+
 def pack_scene(scene: Scene) -> PackedScene:
     """Flatten a scene for the ray casters, validating it once."""
     if not isinstance(scene, Scene):
         raise ConfigError(
             f"scene: expected a focusnav.sim.primitives.Scene, got {type(scene).__name__}"
         )
+    for name in ("illuminance", "sky"):
+        v = getattr(scene, name)
+        if not (_real(v) and math.isfinite(v) and v >= 0):
+            raise ConfigError(f"scene.{name}: expected a finite number >= 0, got {v!r}")
     boxes, cyls, btex, ctex, bmat, cmat = [], [], [], [], [], []
+    names: list[list[str]] = [[], []]  # boxes', cylinders' names for the finiteness check
     for i, p in enumerate(scene.primitives):
+        if not isinstance(p, Box | Cylinder):
+            raise ConfigError(
+                f"scene.primitives[{i}]: expected a Box or Cylinder, got {type(p).__name__}"
+            )
         m = p.material
+        if not isinstance(m, Material):
+            raise ConfigError(
+                f"scene.primitives[{i}] ({p.name or type(p).__name__}): material: expected a "
+                f"focusnav.sim.Material, e.g. Material({m!r}) for a texture name, got {m!r}"
+            )
         tex = texture_index(m.texture)
         if not (0 < m.albedo <= 1) or m.contrast < 0 or m.scale <= 0:
             raise ConfigError(
                 f"scene.primitives[{i}] ({p.name or type(p).__name__}): material needs "
                 f"0 < albedo <= 1, contrast >= 0, scale > 0; got {m!r}"
+            )
+        if not (_real(p.light) and math.isfinite(p.light) and p.light >= 0):
+            raise ConfigError(
+                f"scene.primitives[{i}] ({p.name or type(p).__name__}): light: expected a "
+                f"finite number >= 0, got {p.light!r}"
             )
         mat = [m.albedo, m.contrast, m.scale, p.light * scene.illuminance]
         if isinstance(p, Box):
@@ -167,7 +191,8 @@ def pack_scene(scene: Scene) -> PackedScene:
             )
             btex.append(tex)
             bmat.append(mat)
-        elif isinstance(p, Cylinder):
+            names[0].append(f"scene.primitives[{i}] ({p.name or 'Box'})")
+        else:
             if not (p.radius > 0 and p.z1 > p.z0):
                 raise ConfigError(
                     f"scene.primitives[{i}] ({p.name or 'Cylinder'}): expected radius > 0, "
@@ -176,14 +201,23 @@ def pack_scene(scene: Scene) -> PackedScene:
             cyls.append([p.x, p.y, p.radius, p.z0, p.z1])
             ctex.append(tex)
             cmat.append(mat)
-        else:
-            raise ConfigError(
-                f"scene.primitives[{i}]: expected a Box or Cylinder, got {type(p).__name__}"
-            )
-    return PackedScene(
+            names[1].append(f"scene.primitives[{i}] ({p.name or 'Cylinder'})")
+    packed = PackedScene(
         boxes=np.array(boxes, dtype=np.float64).reshape(-1, 8),
         cyls=np.array(cyls, dtype=np.float64).reshape(-1, 5),
         prim_tex=np.array(btex + ctex, dtype=np.int32),
         prim_mat=np.array(bmat + cmat, dtype=np.float64).reshape(-1, 4),
         sky=float(scene.sky * scene.illuminance),
     )
+    # a NaN passes every comparison above as False only where the test is written "not
+    # (ok)"; a position or yaw is not compared at all: check every number once, at the end
+    for arr, what in (
+        (packed.boxes, names[0]),
+        (packed.cyls, names[1]),
+        (packed.prim_mat, names[0] + names[1]),  # albedo, contrast, scale, light
+    ):
+        bad = ~np.isfinite(arr).all(axis=1)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise ConfigError(f"{what[k]}: expected finite numbers, got {arr[k].tolist()}")
+    return packed

@@ -11,6 +11,9 @@ A scenario is one TOML file::
     [robot]                     # any focusnav.sim.Nomad150 field
     max_speed_m_s = 0.3048
     [sensor]                    # any focusnav.sim.sensor.SensorModel field
+    [safety]                    # any focusnav.safety.SafetyConfig field
+    [controller]                # options of focusnav.PaperController (CONTROLLER_OPTIONS)
+    steer = "each-cycle"
     [world]                     # see focusnav.sim.world.world_from_dict
     bounds = [-1, -3, 9, 3]
     [[world.floors]]
@@ -19,12 +22,15 @@ A scenario is one TOML file::
 Overrides (``focusnav sim --set KEY=VALUE``) are applied to the parsed file before it is
 validated, so ``rig.height=0.70``, ``world.illuminance=0.5`` and
 ``world.obstacles[2].radius=0.3`` all work, and unknown keys get a did-you-mean.
+``controller.steer=each-cycle`` sets an option of the paper's controller (its period and
+label count follow ``robot.cycle_s`` and the rig's cameras).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import tomllib
 from collections.abc import Mapping
@@ -40,12 +46,15 @@ from focusnav.sim.scenarios._yaml import read_yaml
 from focusnav.sim.world import World, world_from_dict
 
 __all__ = [
+    "CONTROLLER_OPTIONS",
     "DEFAULT_SCENARIO",
     "MAX_DURATION_S",
     "Scenario",
     "apply_overrides",
     "check_duration",
+    "check_scenario",
     "check_start",
+    "controller_kwargs",
     "list_scenarios",
     "load_scenario",
     "parse_value",
@@ -54,6 +63,20 @@ __all__ = [
 
 #: What ``focusnav sim`` runs without arguments.
 DEFAULT_SCENARIO = "empty-floor"
+
+#: The options of :class:`focusnav.PaperController` a scenario's ``[controller]`` table (or
+#: ``--set controller.KEY=VALUE``) may set. ``period_s`` and ``n_labels`` are not among
+#: them: the simulator takes them from ``robot.cycle_s`` and the rig's camera count.
+CONTROLLER_OPTIONS = (
+    "rotation",
+    "tie",
+    "unknown",
+    "invalid",
+    "corridor",
+    "during_turn",
+    "steer",
+    "dropoff_far_cells",
+)
 
 _SUFFIXES = ("_m", "_deg", "_px", "_m_s", "_rad_s", "_m_s2", "_rad_s2", "_s", "_dn")
 
@@ -74,6 +97,12 @@ class Scenario:
         Default run length.
     source : str
         Where it was loaded from.
+    safety : dict
+        Settings of ``focusnav.safety.SafetyConfig`` over the simulator's defaults.
+    faults : tuple
+        Fault specs (``focusnav.sim.faults``) injected into the camera frames.
+    controller : dict
+        Options of ``focusnav.PaperController`` (:data:`CONTROLLER_OPTIONS`).
     """
 
     name: str
@@ -86,6 +115,7 @@ class Scenario:
     source: str = ""
     safety: dict[str, Any] = field(default_factory=dict)
     faults: tuple[Any, ...] = ()
+    controller: dict[str, Any] = field(default_factory=dict)
 
 
 def _scenario_dir() -> Path:
@@ -140,6 +170,10 @@ def load_scenario(
         Unknown scenario (with did-you-mean), TOML syntax errors (with line and column),
         invalid values or unknown keys (naming the file and key path).
     """
+    if not isinstance(name_or_path, str | os.PathLike):
+        raise ConfigError(
+            f"scenario: expected a scenario name or a scenario file's path, got {name_or_path!r}"
+        )
     p = _resolve(name_or_path)
     base = _read_toml(p)
     source = str(p) if p.parent != _scenario_dir() else p.name
@@ -227,15 +261,37 @@ def _read_toml(p: Path) -> dict[str, Any]:
         raise ConfigError(f"{p}: the file is empty (expected a scenario: name, [world], ...)")
     try:
         text = raw.decode("utf-8-sig")  # a byte-order mark is harmless
-        if p.suffix.lower() in _YAML:
-            return read_yaml(p, text)
-        return tomllib.loads(text)
+        data = read_yaml(p, text) if p.suffix.lower() in _YAML else tomllib.loads(text)
+        _check_big_ints(data, f"{p}: ")
+        return data
     except UnicodeDecodeError:
         raise ConfigError(f"{p}: not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: {exc}") from None
     except RecursionError:
         raise ConfigError(f"{p}: nested too deeply") from None
+
+
+#: Largest integer a file or --set may hold: every count, size and seed of a scenario is far
+#: smaller, and a float (which most values become) holds integers exactly up to 2**53.
+_MAX_INT = 2**53
+
+
+def _check_big_ints(value: Any, pre: str, path: str = "") -> None:
+    """Refuse integers beyond :data:`_MAX_INT` anywhere in parsed data, naming the key."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _check_big_ints(v, pre, f"{path}.{k}" if path else str(k))
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _check_big_ints(v, pre, f"{path}[{i}]")
+    elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > _MAX_INT:
+        d = int(abs(value).bit_length() * math.log10(2))  # str() of it may be refused
+        digits = d + 1 if abs(value) >= 10**d else d
+        raise ConfigError(
+            f"{pre}{path or 'value'}: an integer of {digits} digits is out of range (at most "
+            f"2**53 = {_MAX_INT} in size)"
+        )
 
 
 def parse_value(text: str) -> Any:
@@ -324,7 +380,19 @@ def apply_overrides(
 
     out: dict[str, Any] = copy.deepcopy(dict(data))
     pre = f"{source}: " if source else ""
+    if not isinstance(overrides, Mapping):
+        raise ConfigError(
+            f"{pre}overrides: expected a mapping of dotted keys to values, such as "
+            f"{{'rig.height_m': 0.7}}, got {overrides!r}"
+        )
     for dotted, value in overrides.items():
+        if not isinstance(dotted, str):
+            raise ConfigError(
+                f"{pre}overrides: expected dotted keys such as 'rig.height_m', got {dotted!r}"
+            )
+        if isinstance(value, tuple):  # as a list, the form a file gives (world.start, ...)
+            value = list(value)
+        _check_big_ints(value, pre, dotted)
         parts = dotted.split(".")
         if not all(parts):
             raise ConfigError(f"{pre}{dotted!r}: expected a dotted key such as rig.height_m")
@@ -337,8 +405,13 @@ def apply_overrides(
                 raise ConfigError(f"{pre}{dotted}: {exc}") from None
             if parts[0] == "rig" and isinstance(value, list):
                 value = tuple(value)
+        elif parts[0] == "controller":
+            if len(parts) != 2:
+                raise ConfigError(f"{pre}{dotted!r}: expected controller.NAME")
+            if parts[1] not in CONTROLLER_OPTIONS:
+                raise ConfigError(f"{pre}{dotted}: {_unknown_option(parts[1])}")
         elif parts[0] not in ("world", "name", "description", "duration_s", "safety"):
-            top = ["rig", "robot", "sensor", "world", "duration_s"]
+            top = ["rig", "robot", "sensor", "world", "safety", "controller", "duration_s"]
             raise ConfigError(
                 f"{pre}{dotted!r}: unknown section {parts[0]!r}{did_you_mean(parts[0], top)}"
             )
@@ -357,7 +430,7 @@ def apply_overrides(
             key, idx = (m.group(1), int(m.group(2))) if m else (part, None)
             walked.append(part)
             if key not in node:
-                if idx is None and part in ("rig", "robot", "sensor", "world", "safety"):
+                if idx is None and part in _SECTIONS:
                     node[key] = {}
                 elif idx is not None and key in _WORLD_ARRAYS:
                     raise ConfigError(f"{pre}{'.'.join(walked)}: this world has no {key}")
@@ -427,7 +500,8 @@ def _check_rig_for_loop(rig: Rig, pre: str) -> None:
             )
 
 
-_TOP = ("name", "description", "duration_s", "rig", "robot", "sensor", "world", "safety", "faults")
+_SECTIONS = ("rig", "robot", "sensor", "world", "safety", "controller")
+_TOP = ("name", "description", "duration_s", *_SECTIONS, "faults")
 
 
 def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario:
@@ -479,6 +553,7 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario
     world = world_from_dict(data["world"], source=source, path="world")
     check_start(world, robot, source=source)
     safety, faults = _safety_and_faults(data, pre)
+    controller = _controller_options(data, rig, robot, pre)
     if not world.name:
         world = _renamed(world, name)
     return Scenario(
@@ -492,6 +567,7 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario
         source=source,
         safety=safety,
         faults=faults,
+        controller=controller,
     )
 
 
@@ -550,6 +626,89 @@ def _safety_and_faults(data: Mapping[str, Any], pre: str) -> tuple[dict[str, Any
     except ConfigError as exc:
         raise ConfigError(f"{pre}{exc}") from None
     return dict(safety), specs
+
+
+def check_scenario(scenario: Any) -> None:
+    """Check a :class:`Scenario` built or changed in Python as a scenario file is checked
+    when it is loaded: its parts' types, ``duration_s``, the sensor, safety and controller
+    tables, the rig for the closed loop, and the start pose.
+
+    Raises
+    ------
+    ConfigError
+        Naming the scenario and the part (``scenario 'mine': controller: ...``).
+    """
+    if not isinstance(scenario, Scenario):
+        raise ConfigError(
+            "scenario: expected a scenario name, a scenario file's path or a Scenario, got "
+            f"{scenario!r}"
+        )
+    pre = f"scenario {scenario.name!r}: "
+    for name, kind in (("world", World), ("rig", Rig), ("robot", Nomad150)):
+        value = getattr(scenario, name)
+        if not isinstance(value, kind):
+            raise ConfigError(f"{pre}{name}: expected a {kind.__name__}, got {value!r}")
+    check_duration(scenario.duration_s, f"{pre}duration_s")
+    from focusnav.safety import SafetyConfig
+    from focusnav.sim.sensor import SensorModel
+
+    for name in ("sensor", "safety", "controller"):
+        if not isinstance(getattr(scenario, name), Mapping):
+            raise ConfigError(
+                f"{pre}{name}: expected a dict of settings, got {getattr(scenario, name)!r}"
+            )
+    try:
+        SensorModel(**scenario.sensor)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{pre}sensor: {exc}") from None
+    SafetyConfig.from_dict(scenario.safety, source=f"{pre}safety")
+    _controller_options({"controller": scenario.controller}, scenario.rig, scenario.robot, pre)
+    _check_rig_for_loop(scenario.rig, pre)
+    check_start(scenario.world, scenario.robot, source=f"scenario {scenario.name!r}")
+
+
+def _unknown_option(key: str) -> str:
+    hint = {"period_s": "robot.cycle_s", "n_labels": "the rig's camera count (rig.focus_m)"}
+    if key in hint:
+        return f"not a controller option here: the simulator takes it from {hint[key]}"
+    return (
+        f"PaperController has no option {key!r}{did_you_mean(key, CONTROLLER_OPTIONS)} "
+        f"(options: {', '.join(CONTROLLER_OPTIONS)})"
+    )
+
+
+def controller_kwargs(scenario: Scenario) -> dict[str, Any]:
+    """Keyword arguments of the scenario's :class:`focusnav.PaperController`: its
+    ``[controller]`` options, the period from ``robot.cycle_s`` and one label per camera
+    (at least 3)."""
+    return {
+        "period_s": scenario.robot.cycle_s,
+        "n_labels": max(scenario.rig.n_cameras, 3),
+        **getattr(scenario, "controller", {}),
+    }
+
+
+def _controller_options(
+    data: Mapping[str, Any], rig: Rig, robot: Nomad150, pre: str
+) -> dict[str, Any]:
+    """The ``[controller]`` table, checked by building the controller it describes (on the
+    rig's grid, so that a corridor mask of another shape is refused here)."""
+    from focusnav import PaperController
+
+    raw = data.get("controller", {})
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"{pre}controller: expected a table, got {raw!r}")
+    for key in raw:
+        if key not in CONTROLLER_OPTIONS:
+            raise ConfigError(f"{pre}controller.{key}: {_unknown_option(str(key))}")
+    opts = dict(raw)
+    try:
+        PaperController(
+            period_s=robot.cycle_s, n_labels=max(rig.n_cameras, 3), grid=rig.grid, **opts
+        )
+    except (TypeError, ValueError) as exc:  # ConfigError is a ValueError
+        raise ConfigError(f"{pre}controller: {exc}") from None
+    return opts
 
 
 def _renamed(world: World, name: str) -> World:

@@ -28,7 +28,14 @@ _FLOAT = re.compile(
 
 #: Integers as YAML 1.2 and TOML read them: decimal (``010`` is ten, not octal eight) or
 #: 0x/0o/0b with the prefix; YAML 1.1's base-60 ``1:30`` is text.
-_INT = re.compile(r"^(?:[-+]?[0-9][0-9_]*|0x[0-9a-fA-F_]+|0o[0-7_]+|0b[01_]+)$")
+_INT = re.compile(
+    r"^(?:[-+]?[0-9][0-9_]*|0x_*[0-9a-fA-F][0-9a-fA-F_]*|0o_*[0-7][0-7_]*|0b_*[01][01_]*)$"
+)  # at least one digit after a prefix: "0x_" is text
+
+
+#: Digits beyond which a YAML integer is refused as it is read (the loader's later check
+#: names any integer over 2**53, which has 16 digits, with its key path).
+_MAX_INT_CHARS = 100
 
 
 def _int(text: str) -> int:
@@ -95,9 +102,16 @@ def _loader() -> type:
         k: [r for r in v if r[0] not in drop] for k, v in Loader.yaml_implicit_resolvers.items()
     }
     Loader.add_implicit_resolver("tag:yaml.org,2002:int", _INT, list("-+0123456789"))
-    Loader.add_constructor(
-        "tag:yaml.org,2002:int", lambda loader, node: _int(loader.construct_scalar(node))
-    )
+    def construct_int(loader: Any, node: Any) -> int:
+        text = loader.construct_scalar(node)
+        digits = sum(c.isalnum() for c in text)
+        if digits > _MAX_INT_CHARS:  # int() of it may be refused; none is meaningful here
+            raise yaml.constructor.ConstructorError(
+                None, None, f"an integer of {digits} digits is out of range", node.start_mark
+            )
+        return _int(text)
+
+    Loader.add_constructor("tag:yaml.org,2002:int", construct_int)
     return Loader
 
 
