@@ -173,7 +173,7 @@ def test_other_patterns_and_impossible_ones() -> None:
     lo_hi = PAPER.height_range_m(pattern=(2, 2, 2, 2, 2))
     assert lo_hi is not None and lo_hi[1] < 0.569 * math.sin(math.radians(35)) + 0.1
     assert PAPER.height_range_m(pattern=(0, 1, 0, 1, 0)) is None
-    with pytest.raises(ConfigError, match="pattern: expected 5 labels"):
+    with pytest.raises(ConfigError, match="pattern: expected 5 integer labels"):
         PAPER.height_range_m(pattern=(0, 1))
     with pytest.raises(ConfigError, match="min_margin"):
         PAPER.height_range_m(min_margin=0.9)

@@ -568,11 +568,24 @@ class Rig:
         self, name: str, pattern: Sequence[int] | None, min_margin: float
     ) -> tuple[float, float] | None:
         rows = self.grid[0]
-        want = self.paper_pattern() if pattern is None else tuple(int(x) for x in pattern)
+        bad_pattern = ConfigError(
+            f"pattern: expected {rows} integer labels in 0..{self.n_cameras - 1} (top to "
+            f"bottom), got {pattern!r}"
+        )
+        if pattern is None:
+            want = self.paper_pattern()
+        elif isinstance(pattern, str | bytes) or not isinstance(pattern, Sequence | np.ndarray):
+            raise bad_pattern
+        elif not all(
+            isinstance(x, int | np.integer) and not isinstance(x, bool | np.bool_) for x in pattern
+        ):
+            raise bad_pattern  # 1.7 is no label (int() would make it 1)
+        else:
+            want = tuple(int(x) for x in pattern)
         if len(want) != rows or any(not 0 <= x < self.n_cameras for x in want):
-            raise ConfigError(
-                f"pattern: expected {rows} labels in 0..{self.n_cameras - 1}, got {pattern!r}"
-            )
+            raise bad_pattern
+        if isinstance(min_margin, bool | np.bool_) or not isinstance(min_margin, numbers.Real):
+            raise ConfigError(f"min_margin: expected a ratio >= 1, got {min_margin!r}")
         mm = float(min_margin)
         if not (math.isfinite(mm) and mm >= 1.0):
             raise ConfigError(f"min_margin: expected a ratio >= 1, got {min_margin!r}")

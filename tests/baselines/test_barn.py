@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from focusnav import InputError
+from focusnav import ConfigError, InputError
 from focusnav.cli import main
 from focusnav.sim import barn
 from focusnav.sim.robot import Nomad150, body_overlaps
@@ -269,3 +269,36 @@ def test_summary_merges_results_of_separate_runs() -> None:
     assert barn.summary(saved) == s
     with pytest.raises(InputError, match=r"rows\[0\]: expected a world's result"):
         barn.summary([{"settings": {}}])
+
+
+# ------------------------------------------------- argument types (API review)
+def test_barn_function_arguments_are_checked() -> None:
+    with pytest.raises(ConfigError, match="max_speed_m_s: expected a positive speed"):
+        barn.time_limit_s("0.3")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="max_speed_m_s: expected a positive speed"):
+        barn.time_limit_s(True)
+    with pytest.raises(InputError, match="success: expected True or False, got 'no'"):
+        barn.challenge_score("no", 1.0, 2.0)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="actual_time_s: expected a time"):
+        barn.challenge_score(True, "1", 2.0)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match=r"lacks \['score'"):
+        barn.summary([{"status": "success"}])
+    with pytest.raises(ConfigError, match="worlds: expected a list of world indices"):
+        barn.run_barn("x", 3)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="world: expected a BarnWorld"):
+        barn.run_world("x")  # type: ignore[arg-type]
+
+
+def test_run_world_options_are_checked() -> None:
+    path = np.array([[r, 15] for r in range(30)])
+    w = barn.BarnWorld(0, np.zeros((30, 30), np.int64), path, None, None)
+    for kwargs, match in (
+        ({"time_limit": "x"}, "time_limit: expected a positive number"),
+        ({"time_limit": True}, "time_limit: expected a positive number"),
+        ({"goal_options": {"bogus": 1}}, "goal_options: .*'bogus'"),
+        ({"sensor": "ideal", "sensor_options": {"bogus": 1}}, "sensor_options: .*'bogus'"),
+        ({"rig": "x"}, r"rig: expected a focusnav\.Rig"),
+        ({"robot": {}}, r"robot: expected a focusnav\.sim\.Nomad150"),
+    ):
+        with pytest.raises(ConfigError, match=match):
+            barn.run_world(w, **kwargs)

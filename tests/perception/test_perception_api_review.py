@@ -130,3 +130,68 @@ def test_a_grid_finer_than_the_pixels_is_refused() -> None:
         Rig(width_px=40, height_px=4)
     with pytest.raises(ConfigError, match=r"8 columns do not fit 4 px \(width_px\)"):
         Rig(width_px=4, height_px=40)
+
+
+@pytest.mark.parametrize("bad", ["1.0", True])
+def test_depth_options_take_numbers_only(bad: object) -> None:
+    stack = np.zeros((3, 60, 80), np.uint8)
+    with pytest.raises(ConfigError, match="noise_sigma: expected a number"):
+        depth_map(stack, noise_sigma=bad)
+
+
+@pytest.mark.parametrize("bad", ["0.25", True, None])
+def test_controller_period_is_a_number(bad: object) -> None:
+    from focusnav import PaperController
+
+    with pytest.raises(ConfigError, match="period_s: expected seconds"):
+        PaperController(period_s=bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"pattern": "abc"}, "pattern: expected 5 integer labels"),
+        ({"pattern": 5}, "pattern: expected 5 integer labels"),
+        ({"pattern": [0, 0, 0, 1, 1.7]}, "pattern: expected 5 integer labels"),
+        ({"min_margin": "1.1"}, "min_margin: expected a ratio"),
+        ({"min_margin": True}, "min_margin: expected a ratio"),
+    ],
+)
+def test_rig_ranges_check_pattern_and_margin(kwargs: dict, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        Rig().height_range_m(**kwargs)
+
+
+@pytest.mark.parametrize("floor", [5, "abcde", [0, 0, 0, 1.9, 1.9], [0, 0, 0, True, 1]])
+def test_monitor_expected_floor_is_integer_labels(floor: object) -> None:
+    from focusnav import SafetyMonitor
+
+    with pytest.raises(ConfigError, match="expected_floor: expected one integer label per row"):
+        SafetyMonitor(rig=Rig(), expected_floor=floor)  # type: ignore[arg-type]
+
+
+def test_check_depth_with_a_time_that_is_no_number_latches_clock() -> None:
+    from focusnav import SafetyConfig, SafetyMonitor
+
+    m = SafetyMonitor(SafetyConfig(floor_self_test=False), rig=Rig())
+    m.check_depth("x", np.zeros((5, 8), np.int8))  # type: ignore[arg-type]
+    assert [f.kind for f in m.faults] == ["clock"]
+    assert m.command(1.0, None).state == "fault"
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"goal": "12"}, r"goal: expected \(x, y\)"),
+        ({"dt": "0.25"}, "dt: expected a positive number"),
+        ({"commit_s": "2"}, "commit_s: expected a number >= 0"),
+        ({"escape_turn_s": 5}, r"escape_turn_s: expected \(min, max\)"),
+        ({"escape_turn_s": (1,)}, r"escape_turn_s: expected \(min, max\)"),
+    ],
+)
+def test_goal_controller_arguments(kwargs: dict, match: str) -> None:
+    from focusnav.control.goal import GoalSeekingController
+
+    args = {"goal": (1.0, 2.0), "rng": np.random.default_rng(0), **kwargs}
+    with pytest.raises(ConfigError, match=match):
+        GoalSeekingController(**args)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any, Literal
 
 import numpy as np
@@ -188,12 +189,10 @@ class PaperController:
         dropoff_far_cells: int | None = None,
         grid: tuple[int, int] | None = None,
     ) -> None:
-        try:
-            period = float(period_s)
-        except (TypeError, ValueError):
-            raise ConfigError(
-                f"PaperController period_s: expected seconds, got {period_s!r}"
-            ) from None
+        given: Any = period_s  # typed float, but a caller may pass anything
+        if isinstance(given, bool | np.bool_) or not isinstance(given, numbers.Real):
+            raise ConfigError(f"PaperController period_s: expected seconds, got {period_s!r}")
+        period = float(given)
         if not math.isfinite(period) or period <= 0:
             raise ConfigError(
                 f"PaperController period_s: expected a positive finite period, got {period_s!r}"

@@ -29,7 +29,8 @@ Reasons on the returned :class:`Command`: those of the paper's controller, plus
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+import numbers
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -107,10 +108,14 @@ class GoalSeekingController:
         escape_turn_s: tuple[float, float] = (1.0, 6.0),
         escape_go_s: float = 6.0,
     ) -> None:
-        try:
-            gx, gy = (float(v) for v in goal)
-        except (TypeError, ValueError):
-            raise ConfigError(f"goal: expected (x, y) in metres, got {goal!r}") from None
+        if (
+            isinstance(goal, str | bytes)
+            or not isinstance(goal, Sequence | np.ndarray)
+            or len(goal) != 2
+            or not all(_real(v) for v in goal)
+        ):
+            raise ConfigError(f"goal: expected (x, y) in metres, got {goal!r}")
+        gx, gy = (float(v) for v in goal)
         if not (math.isfinite(gx) and math.isfinite(gy)):
             raise ConfigError(f"goal: expected finite (x, y), got {goal!r}")
         if not isinstance(rng, np.random.Generator):
@@ -122,15 +127,25 @@ class GoalSeekingController:
             ("stall_window_s", stall_window_s),
             ("stall_progress_m", stall_progress_m),
         ):
-            if not (math.isfinite(value) and value > 0):
+            if not (_real(value) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name}: expected a positive number, got {value!r}")
         for name, value in (
             ("clear_turn_s", clear_turn_s),
             ("commit_s", commit_s),
             ("escape_go_s", escape_go_s),
         ):
-            if not (math.isfinite(value) and value >= 0):
+            if not (_real(value) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name}: expected a number >= 0, got {value!r}")
+        if (
+            isinstance(escape_turn_s, str | bytes)
+            or not isinstance(escape_turn_s, Sequence | np.ndarray)
+            or len(escape_turn_s) != 2
+            or not all(_real(v) for v in escape_turn_s)
+        ):
+            raise ConfigError(
+                f"escape_turn_s: expected (min, max) seconds with 0 < min <= max, got "
+                f"{escape_turn_s!r}"
+            )
         lo, hi = (float(v) for v in escape_turn_s)
         if not (0 < lo <= hi and math.isfinite(hi)):
             raise ConfigError(f"escape_turn_s: expected 0 < min <= max, got {escape_turn_s!r}")
@@ -247,3 +262,8 @@ class _Bound:
 
     def step(self, labels: NDArray[np.int8]) -> Command:
         return self.goal_controller.step(labels, self._pose())
+
+
+def _real(x: object) -> bool:
+    """A real number (Python or NumPy), not a bool or a string."""
+    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -150,10 +151,10 @@ def _check_options(options: dict[str, Any]) -> dict[str, Any]:
             )
         if value is None and key in ("saturation_level", "dark_level"):
             continue
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"{key}: expected a number, got {value!r}") from None
+        # a number: not a bool, nor text that float() would read
+        if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+            raise ConfigError(f"{key}: expected a number, got {value!r}")
+        v = float(value)
         if not math.isfinite(v):
             raise ConfigError(f"{key}: expected a finite number, got {value!r}")
         opts[key] = v

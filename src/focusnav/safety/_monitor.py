@@ -246,6 +246,18 @@ class SafetyMonitor:
             )
         floor: tuple[int, ...] | None
         if expected_floor is not None:
+            if (
+                isinstance(expected_floor, str | bytes)
+                or not isinstance(expected_floor, Sequence | np.ndarray)
+                or not all(
+                    isinstance(x, int | np.integer) and not isinstance(x, bool | np.bool_)
+                    for x in expected_floor
+                )
+            ):
+                raise ConfigError(
+                    f"SafetyMonitor: expected_floor: expected one integer label per row, top to "
+                    f"bottom, got {expected_floor!r}"
+                )
             floor = tuple(int(x) for x in expected_floor)
         elif cfg.expected_floor is not None:
             floor = cfg.expected_floor
@@ -552,6 +564,9 @@ class SafetyMonitor:
             Anything with ``.labels`` (int, -1 UNKNOWN, -2 INVALID) and optionally
             ``.sharpness`` (n, rows, cols), or the labels array itself.
         """
+        if not _finite(t):  # as check_frames: a time that is no number latches clock
+            self._latch(self._last_t or 0.0, "clock", f"time {t!r} is not a finite number")
+            return
         t = float(t)
         cfg = self.config
         labels_raw = getattr(depth, "labels", depth)
@@ -787,7 +802,5 @@ class SafetyMonitor:
 
 
 def _finite(t: Any) -> bool:
-    try:
-        return math.isfinite(float(t))
-    except (TypeError, ValueError):
-        return False
+    """A finite real number (not a bool, nor text that float() would read)."""
+    return _is_number(t) and math.isfinite(float(t))

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import csv
 import math
+import numbers
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -114,7 +115,7 @@ def time_limit_s(max_speed_m_s: float) -> float:
     >>> round(time_limit_s(0.3048), 1)
     656.2
     """
-    if not (math.isfinite(max_speed_m_s) and max_speed_m_s > 0):
+    if not (_real(max_speed_m_s) and math.isfinite(max_speed_m_s) and max_speed_m_s > 0):
         raise ConfigError(f"max_speed_m_s: expected a positive speed, got {max_speed_m_s!r}")
     return BARN_TIME_LIMIT_S * BARN_SPEED_M_S / max_speed_m_s
 
@@ -127,11 +128,13 @@ def challenge_score(success: bool, actual_time_s: float, optimal_time_s: float) 
     >>> challenge_score(True, 1.0, 2.0), challenge_score(False, 5.0, 2.0)
     (0.5, 0.0)
     """
-    if not (math.isfinite(optimal_time_s) and optimal_time_s > 0):
+    if not isinstance(success, bool | np.bool_):  # "no" is truthy: not a success
+        raise InputError(f"success: expected True or False, got {success!r}")
+    if not (_real(optimal_time_s) and math.isfinite(optimal_time_s) and optimal_time_s > 0):
         raise InputError(f"optimal_time_s: expected a positive time, got {optimal_time_s!r}")
     if not success:
         return 0.0
-    if not (math.isfinite(actual_time_s) and actual_time_s >= 0):
+    if not (_real(actual_time_s) and math.isfinite(actual_time_s) and actual_time_s >= 0):
         raise InputError(f"actual_time_s: expected a time >= 0, got {actual_time_s!r}")
     at = min(max(actual_time_s, 2.0 * optimal_time_s), 8.0 * optimal_time_s)
     return float(optimal_time_s / at)
@@ -389,24 +392,41 @@ def run_world(
     from focusnav.sim.sensors import make_sensor
 
     check_seed(seed)
+    if not isinstance(world, BarnWorld):
+        raise ConfigError(f"world: expected a BarnWorld (load_world), got {world!r}")
     rig = rig if rig is not None else Rig()
     robot = robot if robot is not None else Nomad150()
-    limit = time_limit_s(robot.max_speed_m_s) if time_limit is None else float(time_limit)
-    if not (math.isfinite(limit) and limit > 0):
+    if not isinstance(rig, Rig):
+        raise ConfigError(f"rig: expected a focusnav.Rig, got {rig!r}")
+    if not isinstance(robot, Nomad150):
+        raise ConfigError(f"robot: expected a focusnav.sim.Nomad150, got {robot!r}")
+    if time_limit is not None and not (_real(time_limit) and math.isfinite(time_limit)):
         raise ConfigError(f"time_limit: expected a positive number of seconds, got {time_limit!r}")
+    limit = time_limit_s(robot.max_speed_m_s) if time_limit is None else float(time_limit)
+    if not limit > 0:
+        raise ConfigError(f"time_limit: expected a positive number of seconds, got {time_limit!r}")
+    for name, opts in (("goal_options", goal_options), ("sensor_options", sensor_options)):
+        if opts is not None and not isinstance(opts, Mapping):
+            raise ConfigError(f"{name}: expected a dict of options, got {opts!r}")
     w = build_world(world)
     scene = w.scene()
     prims = w.primitives
-    sens = make_sensor(sensor, rig=rig, **(sensor_options or {}))
+    try:
+        sens = make_sensor(sensor, rig=rig, **(sensor_options or {}))
+    except TypeError as exc:  # an option the sensor does not take
+        raise ConfigError(f"sensor_options: {exc}") from None
     root = np.random.default_rng(seed)
     sensor_rng, ctl_rng = root.spawn(2)
-    ctl = GoalSeekingController(
-        GOAL,
-        controller=PaperController(period_s=robot.cycle_s, n_labels=max(rig.n_cameras, 3)),
-        rng=ctl_rng,
-        dt=robot.cycle_s,
-        **(goal_options or {}),
-    )
+    try:
+        ctl = GoalSeekingController(
+            GOAL,
+            controller=PaperController(period_s=robot.cycle_s, n_labels=max(rig.n_cameras, 3)),
+            rng=ctl_rng,
+            dt=robot.cycle_s,
+            **(goal_options or {}),
+        )
+    except TypeError as exc:  # an option the goal controller does not take
+        raise ConfigError(f"goal_options: {exc}") from None
     state = RobotState(*START)
     pending = [Command(0.0, 0.0, "start")] * robot.latency_cycles
     dt = robot.cycle_s
@@ -500,6 +520,9 @@ def summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
                 f"worlds/world_<i>.json object, got {type(r).__name__}"
                 + (f" with keys {sorted(r)[:6]}" if isinstance(r, Mapping) else "")
             )
+        missing = [k for k in ("score", "score_normalised", "time_s") if k not in r]
+        if missing:
+            raise InputError(f"summary: rows[{i}]: a world's result lacks {missing}")
         unwrapped.append(r)
     rows = unwrapped
     n = len(rows)
@@ -540,11 +563,22 @@ def run_barn(
         ``mean_score``, ``mean_score_normalised``, ``mean_time_s``, ``n_worlds``,
         ``sensor``, ``seed`` and ``worlds`` (the per-world dicts).
     """
+    if isinstance(worlds, str | bytes) or not isinstance(worlds, Sequence | range):
+        raise ConfigError(
+            f"worlds: expected a list of world indices such as range(10) (parse_worlds('0-9') "
+            f"reads the command line's form), got {worlds!r}"
+        )
     rows = []
-    for i in worlds:
+    for k, i in enumerate(worlds):
+        i = check_seed(i, f"worlds[{k}]")  # a world index: an integer >= 0
         rows.append(run_world(load_world(dataset, i), sensor=sensor, seed=seed + i, **options))
         if progress is not None:
             progress(i)
     out = summary(rows)
     out.update({"sensor": sensor, "seed": int(seed), "worlds": rows})
     return out
+
+
+def _real(x: object) -> bool:
+    """A real number (Python or NumPy), not a bool or a string."""
+    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)

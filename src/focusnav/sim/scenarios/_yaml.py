@@ -102,6 +102,7 @@ def _loader() -> type:
         k: [r for r in v if r[0] not in drop] for k, v in Loader.yaml_implicit_resolvers.items()
     }
     Loader.add_implicit_resolver("tag:yaml.org,2002:int", _INT, list("-+0123456789"))
+
     def construct_int(loader: Any, node: Any) -> int:
         text = loader.construct_scalar(node)
         digits = sum(c.isalnum() for c in text)
