@@ -197,3 +197,17 @@ def test_builder_wall_without_doorways_and_a_crowd_mix_of_names() -> None:
     WorldBuilder(bounds=(-5, -5, 5, 5)).wall((0, 0), (1, 0), doorways=None)
     with pytest.raises(ConfigError, match="crowd: mix: expected behaviours and their weights"):
         CrowdSpec(2, (-1, -1, 1, 1), mix=["herd"])  # type: ignore[arg-type]
+
+
+def test_builder_furniture_heights_and_box_kinds_are_named() -> None:
+    from focusnav.sim import WorldBuilder
+
+    b = WorldBuilder(bounds=(-5, -5, 5, 5))
+    with pytest.raises(ConfigError, match=r"table 'table': height: expected more than the 0\.04 m"):
+        b.table(1, 1, height=0.03)
+    with pytest.raises(ConfigError, match=r"chair 'chair': seat_height: expected more than"):
+        b.chair(1, 1, seat_height=0.03)
+    with pytest.raises(ConfigError, match=r"back_height: expected more than seat_height \(0\.45\)"):
+        b.chair(1, 1, back_height=0.4)
+    with pytest.raises(ConfigError, match=r"kind: expected one of obstacle, floor, person"):
+        b.box(1, 1, size=(1, 1), height=1, kind="wall")  # type: ignore[arg-type]

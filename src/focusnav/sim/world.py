@@ -640,6 +640,12 @@ class WorldBuilder:
         lx, ly = _point(size, f"box {name!r}: size")
         if not (lx > 0 and ly > 0):
             raise ConfigError(f"box {name!r}: size: expected positive sizes, got {tuple(size)!r}")
+        kinds = ("obstacle", "floor", "person")
+        if kind not in kinds:
+            raise ConfigError(
+                f"box {name!r}: kind: expected one of {', '.join(kinds)}, got {kind!r}"
+                f"{did_you_mean(str(kind), kinds)}"
+            )
         x, y = _num(x, f"box {name!r}: x"), _num(y, f"box {name!r}: y")
         z0 = _num(z0, f"box {name!r}: z0")
         height = _num(height, f"box {name!r}: height", positive=True)
@@ -755,6 +761,10 @@ class WorldBuilder:
         if not (lx > 0 and ly > 0):
             raise ConfigError(f"table {name!r}: size: expected positive sizes, got {tuple(size)!r}")
         height = _num(height, f"table {name!r}: height", positive=True)
+        if height <= 0.04:
+            raise ConfigError(
+                f"table {name!r}: height: expected more than the 0.04 m of its top, got {height}"
+            )
         yaw = _num(yaw, f"table {name!r}: yaw")
         leg_radius = _num(leg_radius, f"table {name!r}: leg_radius", positive=True)
         self.slab(
@@ -824,6 +834,16 @@ class WorldBuilder:
         size = _num(size, f"chair {name!r}: size", positive=True)
         seat_height = _num(seat_height, f"chair {name!r}: seat_height", positive=True)
         back_height = _num(back_height, f"chair {name!r}: back_height", positive=True)
+        if seat_height <= 0.04:
+            raise ConfigError(
+                f"chair {name!r}: seat_height: expected more than the 0.04 m of the seat, got "
+                f"{seat_height}"
+            )
+        if back_height <= seat_height:
+            raise ConfigError(
+                f"chair {name!r}: back_height: expected more than seat_height ({seat_height}), "
+                f"got {back_height}"
+            )
         self.slab(
             x,
             y,
