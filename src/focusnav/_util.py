@@ -7,8 +7,18 @@ import os
 import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
-__all__ = ["ConfigError", "FocusnavError", "InputError", "check_out_dir", "did_you_mean"]
+import numpy as np
+
+__all__ = [
+    "ConfigError",
+    "FocusnavError",
+    "InputError",
+    "check_grid",
+    "check_out_dir",
+    "did_you_mean",
+]
 
 
 class FocusnavError(Exception):
@@ -21,6 +31,20 @@ class InputError(FocusnavError, ValueError):
 
 class ConfigError(FocusnavError, ValueError):
     """Bad configuration (rig, robot, world, scenario, safety). The message names the key."""
+
+
+def check_grid(grid: Any, what: str) -> tuple[int, int]:
+    """``(rows, cols)`` of integers >= 1 (NumPy integers too, not bools), or a
+    :class:`ConfigError` naming ``what``."""
+    try:
+        g = tuple(grid)
+    except TypeError:
+        g = ()
+    if len(g) != 2 or not all(
+        isinstance(x, int | np.integer) and not isinstance(x, bool) and x >= 1 for x in g
+    ):
+        raise ConfigError(f"{what}: expected (rows, cols) of integers >= 1, got {grid!r}")
+    return int(g[0]), int(g[1])
 
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str:

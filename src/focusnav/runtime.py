@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from focusnav._util import ConfigError, FocusnavError
+from focusnav._util import ConfigError, FocusnavError, check_grid
 from focusnav.control._command import Command
 from focusnav.rig import Rig
 from focusnav.safety._config import SafetyConfig
@@ -105,18 +105,7 @@ class Pipeline:
         if not isinstance(rig, Rig):
             raise ConfigError(f"rig: expected a focusnav.Rig, got {type(rig).__name__}")
         self.rig = rig
-        if grid is None:
-            self.grid: tuple[int, int] = rig.grid
-        else:
-            try:
-                g = tuple(grid)
-            except TypeError:
-                g = ()
-            if len(g) != 2 or not all(
-                isinstance(x, int | np.integer) and not isinstance(x, bool) and x >= 1 for x in g
-            ):
-                raise ConfigError(f"grid: expected (rows, cols) of integers >= 1, got {grid!r}")
-            self.grid = (int(g[0]), int(g[1]))
+        self.grid: tuple[int, int] = rig.grid if grid is None else check_grid(grid, "grid")
         if monitor is None:
             monitor = SafetyMonitor(SafetyConfig(), rig=rig, grid=self.grid)
         elif not isinstance(monitor, SafetyMonitor):

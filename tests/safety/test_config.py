@@ -121,8 +121,8 @@ def test_unknown_stop_cells_beyond_the_corridor_is_refused() -> None:
     ("kwargs", "match"),
     [
         ({"rig": "paper"}, r"rig: expected a focusnav\.Rig, got 'paper'"),
-        ({"n_cameras": 3, "grid": 5}, r"grid must be \(rows, cols\) >= 1, got 5"),
-        ({"n_cameras": 3, "grid": (True, 8)}, r"grid must be"),
+        ({"n_cameras": 3, "grid": 5}, r"grid: expected \(rows, cols\) of integers >= 1, got 5"),
+        ({"n_cameras": 3, "grid": (True, 8)}, r"grid: expected \(rows, cols\)"),
     ],
 )
 def test_monitor_arguments_are_checked(kwargs: dict, match: str) -> None:

@@ -9,7 +9,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from focusnav._util import ConfigError, InputError, did_you_mean
+from focusnav._util import ConfigError, InputError, check_grid, did_you_mean
 from focusnav.control._command import Command
 
 __all__ = [
@@ -224,15 +224,8 @@ class PaperController:
         self._dropoff_far = None if dropoff_far_cells is None else int(dropoff_far_cells)
         self._grid_option: tuple[int, int] | None = None
         if grid is not None:
-            g = tuple(grid)
-            if len(g) != 2 or not all(
-                isinstance(x, int | np.integer) and not isinstance(x, bool) and x >= 1 for x in g
-            ):
-                raise ConfigError(
-                    "PaperController grid: expected (rows, cols) of positive integers, "
-                    f"got {grid!r}"
-                )
-            self._grid_option = (int(g[0]), int(g[1]))
+            g = check_grid(grid, "PaperController grid")
+            self._grid_option = g
             spec = self._corridor_spec
             if not isinstance(spec, str) and spec.shape not in (g[1:], tuple(g)):
                 raise ConfigError(

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from focusnav._util import ConfigError
+from focusnav._util import ConfigError, check_grid
 from focusnav.control._command import Command
 from focusnav.safety._config import SafetyConfig
 from focusnav.safety._floor import expected_floor_labels
@@ -217,15 +217,7 @@ class SafetyMonitor:
                 f"SafetyMonitor: n_cameras must be an integer >= 2, got {n_cameras!r}"
             )
         self.n_cameras = int(n_cameras)
-        try:
-            g = tuple(grid)
-        except TypeError:
-            g = ()
-        if len(g) != 2 or not all(
-            isinstance(x, int | np.integer) and not isinstance(x, bool) and x >= 1 for x in g
-        ):
-            raise ConfigError(f"SafetyMonitor: grid must be (rows, cols) >= 1, got {grid!r}")
-        self.grid: tuple[int, int] = (int(g[0]), int(g[1]))
+        self.grid: tuple[int, int] = check_grid(grid, "SafetyMonitor: grid")
         rows, cols = self.grid
         if cfg.corridor_rows > rows or cfg.floor_rows > rows:
             raise ConfigError(
