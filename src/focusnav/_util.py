@@ -52,14 +52,16 @@ def did_you_mean(word: str, choices: Iterable[str]) -> str:
 
     A choice is close when :class:`difflib.SequenceMatcher` scores it 0.7 or more, or 0.6
     or more and it starts with the same character (a typo rarely hits the first letter;
-    so ``pich`` finds ``pitch_deg`` while ``lidar`` does not find ``ideal``).
+    so ``pich`` finds ``pitch_deg`` while ``lidar`` does not find ``ideal``). Case does not
+    count: ``HOLD`` finds ``hold``.
     """
-    matcher = difflib.SequenceMatcher(b=word)
+    low = word.lower()  # HOLD finds hold
+    matcher = difflib.SequenceMatcher(b=low)
     best: tuple[float, str] | None = None
     for choice in choices:
-        matcher.set_seq1(choice)
+        matcher.set_seq1(choice.lower())
         score = matcher.ratio()
-        if score < 0.7 and not (score >= 0.6 and choice[:1] == word[:1]):
+        if score < 0.7 and not (score >= 0.6 and choice[:1].lower() == low[:1]):
             continue
         if best is None or score > best[0]:
             best = (score, choice)

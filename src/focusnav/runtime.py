@@ -139,6 +139,11 @@ class Pipeline:
                     f"controller: n_labels={controller.options['n_labels']}, but the rig's "
                     f"{rig.n_cameras} cameras give labels for n_labels={n_labels}"
                 )
+            if controller.grid is None:  # its corridor mask and dropoff count, on our grid
+                try:
+                    PaperController(**{**controller.options, "grid": self.grid})
+                except ConfigError as exc:
+                    raise ConfigError(f"controller: {exc}") from None
         self.controller = controller
         if perception is None:
             from focusnav import depth_map

@@ -426,3 +426,99 @@ def test_calibrate_refuses_two_cameras_whose_floor_reads_far(stacks: list[np.nda
     far = [np.stack([cv2.GaussianBlur(s[2], (0, 0), 2.0), s[2]]) for s in stacks[:6]]
     with pytest.raises(CalibrationRefused, match="the floor rows read far"):
         calibrate_floor(far, fit_gain=False, min_margin=1.0)
+
+
+# ------------------------------------------------------- Python API review (focusnav.io)
+def test_replay_refuses_topics_that_do_not_match_the_rig(
+    tmp_path: Path, stacks: list[np.ndarray], no_self_test: Path
+) -> None:
+    from focusnav import InputError
+    from focusnav.io import replay_bag
+
+    bag = write_bag(tmp_path / "in", stacks[:4], times_s=[0.25 * i for i in range(4)])
+    pipe = make_pipeline(n_cameras=3, safety=no_self_test)
+    with pytest.raises(InputError, match="2 image topics, but the pipeline's rig has 3"):
+        replay_bag(bag, topics=TOPICS[:2], out=tmp_path / "o", pipeline=pipe, progress=False)
+    assert not (tmp_path / "o").exists()
+    for kwargs, match in (
+        ({"pipeline": None}, "pipeline: expected a focusnav.runtime.Pipeline"),
+        ({"pipeline": pipe, "expect_size": (320,)}, r"expect_size: expected \(width, height\)"),
+        ({"pipeline": pipe, "out": None}, "out: expected a folder path"),
+    ):
+        args = {"topics": TOPICS, "out": tmp_path / "o2", "progress": False, **kwargs}
+        with pytest.raises(InputError, match=match):
+            replay_bag(bag, **args)
+    assert not (tmp_path / "o2").exists()
+
+
+def test_run_live_refuses_a_source_with_another_camera_count(
+    tmp_path: Path, stacks: list[np.ndarray], no_self_test: Path
+) -> None:
+    from focusnav import InputError
+    from focusnav.io import ImageFileSource
+
+    files = []
+    for k in range(2):
+        f = tmp_path / f"0_{k}.png"
+        cv2.imwrite(str(f), stacks[0][k])
+        files.append(f)
+    pipe = make_pipeline(n_cameras=3, safety=no_self_test)
+    with pytest.raises(
+        InputError, match="delivers 2 images per stack, but the pipeline's rig has 3"
+    ):
+        run_live(ImageFileSource(files, n=2), pipe, rate=4)
+    with pytest.raises(InputError, match=r"source: expected a focusnav\.io FrameSource"):
+        run_live(None, pipe, rate=4)  # type: ignore[arg-type]
+
+
+def test_a_two_camera_rig_runs_with_its_calibration(tmp_path: Path, no_self_test: Path) -> None:
+    from focusnav import Rig
+
+    rig = Rig(focus_m=(0.4, 2.0))
+    pipe = make_pipeline(n_cameras=2, safety=no_self_test, rig=rig)
+    assert pipe.rig.n_cameras == 2
+    with pytest.raises(Exception, match=r"rig=Rig\(focus_m=\.\.\.\)"):
+        make_pipeline(n_cameras=2, safety=no_self_test)
+    with pytest.raises(Exception, match=r"grid: expected \(rows, cols\)"):
+        make_pipeline(n_cameras=3, safety=no_self_test, grid=(5, 8, 2))
+
+
+@pytest.mark.parametrize("port", [0, 99999, -1, True, "9870"])
+def test_udp_sink_checks_its_port(port: object) -> None:
+    from focusnav import InputError
+    from focusnav.io import UdpSink
+
+    with pytest.raises(InputError, match=r"UdpSink port: expected a port in 1\.\.65535"):
+        UdpSink("127.0.0.1", port)  # type: ignore[arg-type]
+
+
+def test_image_files_of_different_depths_are_refused(
+    tmp_path: Path, stacks: list[np.ndarray]
+) -> None:
+    from focusnav import InputError
+    from focusnav.io import ImageFileSource
+
+    files = []
+    for k in range(3):
+        f = tmp_path / f"0_{k}.png"
+        img = stacks[0][k]
+        cv2.imwrite(str(f), img.astype(np.uint16) * 257 if k == 2 else img)
+        files.append(f)
+    with pytest.raises(
+        InputError, match=r"images differ in depth: 0_0\.png uint8, .*0_2\.png uint16"
+    ):
+        next(iter(ImageFileSource(files)))
+
+
+def test_layout_rgb_refuses_a_greyscale_video(tmp_path: Path, stacks: list[np.ndarray]) -> None:
+    from focusnav import InputError
+    from focusnav.io import VideoSource
+
+    f = tmp_path / "grey.avi"
+    h, w = stacks[0][0].shape
+    vw = cv2.VideoWriter(str(f), cv2.VideoWriter_fourcc(*"FFV1"), 30.0, (w, h), isColor=False)
+    for s in stacks[:3]:
+        vw.write(s[0])
+    vw.release()
+    with pytest.raises(InputError, match=r"layout .rgb. needs colour frames .* identical"):
+        list(VideoSource([f], layout="rgb"))

@@ -258,3 +258,41 @@ def test_live_cli_show_needs_gui(capsys: pytest.CaptureFixture[str]) -> None:
 def test_live_cli_bad_udp(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["live", "--cameras", "0,1,2", "--udp", "localhost"]) == 2
     assert "expected HOST:PORT" in capsys.readouterr().err
+
+
+def test_sigterm_ends_a_live_run_with_its_bag_finished(
+    tmp_path: Path, no_timing_faults: Path
+) -> None:
+    """``systemctl stop`` or ``kill`` sends SIGTERM: the run ends at the next cycle as Ctrl-C
+    does, with the final stop sent and the bag closed (metadata written, readable)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from focusnav.io import bag_topics
+
+    stacks = noisy_stacks(keyboard(["32", "16", "01"]), 8, seed=3)
+    # long videos: the run is still going when the signal comes
+    cams = [
+        write_video(tmp_path / f"c{k}.avi", [s[k] for s in stacks] * 40, fps=30.0) for k in range(3)
+    ]
+    bag = tmp_path / "run"
+    cmd = [sys.executable, "-m", "focusnav", "live", "--cameras", ",".join(map(str, cams))]
+    cmd += ["--rate", "4", "--safety", str(no_timing_faults), "--slop", "30", "--bag", str(bag)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not bag.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        time.sleep(2.0)  # a few cycles recorded
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert "terminated (SIGTERM)" in err and "Traceback" not in err, err
+    assert (bag / "metadata.yaml").is_file()
+    topics = bag_topics(bag)
+    assert "/cmd_vel" in topics
+    msgs = read_mcap(bag)
+    assert len([m for m in msgs if m[0] == "/cmd_vel"]) >= 2

@@ -170,3 +170,17 @@ def test_step_time_of_a_numpy_scalar_is_kept() -> None:
     stack = np.zeros((3, 480, 640), np.uint8)
     assert p.step(np.float32(0.5), stack).t == 0.5
     assert p.step(np.int64(1), stack).t == 1.0
+
+
+def test_a_grid_less_controller_is_checked_on_the_pipelines_grid() -> None:
+    with pytest.raises(ConfigError, match=r"controller: .*mask of shape \(2,\) does not fit"):
+        Pipeline(rig=Rig(), controller=PaperController(corridor=[True, False]))
+    with pytest.raises(ConfigError, match=r"controller: .*dropoff_far_cells: 100 of the 16"):
+        Pipeline(rig=Rig(), controller=PaperController(dropoff_far_cells=100))
+
+
+@pytest.mark.parametrize("stamps", [[True, True, True], [["0", "0", "0"]], [[0.0, 0.0, 0.0]]])
+def test_stamps_that_are_not_one_number_per_camera_are_bad_input(stamps: object) -> None:
+    p = Pipeline(rig=Rig())
+    r = p.step(0.0, np.zeros((3, 480, 640), np.uint8), stamps=stamps)  # type: ignore[arg-type]
+    assert r.state == "fault" and r.events[0].startswith("bad_input: stamps")

@@ -203,10 +203,13 @@ def test_rig_accepts_numpy_numbers() -> None:
 def test_overrides_are_validated_when_the_scenario_is_loaded(setting: str, msg: str) -> None:
     key, _, value = setting.partition("=")
     with pytest.raises(ConfigError) as exc:
-        load_scenario("empty-floor", overrides={key: parse_value(value)})
+        load_scenario("empty-floor", overrides={key: parse_value(value)}, what="--set")
     text = str(exc.value)
     assert msg in text
     assert text.startswith(f"--set {setting} (on empty-floor.toml): ")  # 10: blames the --set
+    # from Python, no --set was typed: the error names the override
+    with pytest.raises(ConfigError, match=r"^overrides "):
+        load_scenario("empty-floor", overrides={key: parse_value(value)})
 
 
 def test_world_file_rig_string_is_an_error(tmp_path: Path) -> None:

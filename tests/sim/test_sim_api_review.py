@@ -211,3 +211,28 @@ def test_builder_furniture_heights_and_box_kinds_are_named() -> None:
         b.chair(1, 1, back_height=0.4)
     with pytest.raises(ConfigError, match=r"kind: expected one of obstacle, floor, person"):
         b.box(1, 1, size=(1, 1), height=1, kind="wall")  # type: ignore[arg-type]
+
+
+def test_a_safety_setting_that_does_not_fit_the_grid_is_blamed_on_its_override() -> None:
+    with pytest.raises(
+        ConfigError,
+        match=r"^--set safety\.unknown_stop_cells=100 \(on empty-floor\.toml\): .*more than the 16",
+    ):
+        load_scenario("empty-floor", overrides={"safety.unknown_stop_cells": 100}, what="--set")
+    with pytest.raises(ConfigError, match=r"^overrides controller\.steer=\"wobble\""):
+        load_scenario("empty-floor", overrides={"controller.steer": "wobble"})
+
+
+def test_did_you_mean_ignores_case() -> None:
+    from focusnav._util import did_you_mean
+
+    assert did_you_mean("HOLD", ["hold", "each-cycle"]) == "; did you mean 'hold'?"
+    assert did_you_mean("SAD", ["sad", "tenengrad"]) == "; did you mean 'sad'?"
+
+
+def test_a_misspelt_required_option_gets_its_suggestion(capsys: pytest.CaptureFixture[str]) -> None:
+    from focusnav.cli import main
+
+    assert main(["render", "lecture-room", "--ot", "cams"]) == 2
+    err = capsys.readouterr().err
+    assert "required: --out (--ot: did you mean --out?)" in err

@@ -482,7 +482,7 @@ def test_a_dead_worker_is_reported_once_without_dask_log_lines(tmp_path: Path) -
     )
     assert proc.returncode == 1, proc.stderr
     err = proc.stderr
-    assert "failed: a seed=2" in err and "KilledWorker" in err
+    assert "failed: a seed=2" in err and "KilledWorker: the worker process running" in err
     assert " - ERROR - " not in err and "Traceback" not in err  # Dask's log lines
 
 
@@ -560,3 +560,12 @@ def test_run_sweep_and_the_store_name_arguments_of_the_wrong_type(tmp_path: Path
     with pytest.raises(InputError, match="keys: expected a set of episode keys"):
         load_results(tmp_path / "s", keys=5)  # type: ignore[arg-type]
     assert not (tmp_path / "results.parquet").exists()
+
+
+def test_a_misspelt_episode_function_gets_a_suggestion() -> None:
+    from focusnav.sweep._run import resolve_episode_fn
+
+    with pytest.raises(
+        ConfigError, match="has no function 'synthetic_episod'; did you mean 'synthetic_episode'"
+    ):
+        resolve_episode_fn("focusnav.sweep.episodes:synthetic_episod")

@@ -35,8 +35,18 @@ _COMMANDS: list[str] = [
 ]
 
 
+#: The arguments being parsed (for the hints of a parser's error).
+_ARGV: list[str] = []
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
+        if "arguments are required" in message:
+            # a misspelt required option (--ot for --out) is reported as missing: name the
+            # closest option of what was typed
+            hints = _hints([a for a in _ARGV if a.startswith("--")], self)
+            if hints:
+                message += f" ({'; '.join(hints)})"
         self.print_usage(sys.stderr)
         print(f"{self.prog}: error: {message}", file=sys.stderr)
         raise SystemExit(2)
@@ -59,17 +69,25 @@ def error(message: str) -> int:
     return 2
 
 
-def _unrecognised(extra: list[str], parser: argparse.ArgumentParser) -> str:
-    """argparse's "unrecognized arguments" message, with the closest option of ``parser``."""
+def _hints(args: list[str], parser: argparse.ArgumentParser) -> list[str]:
+    """``"--ot: did you mean --out?"`` for each of ``args`` that is no option of ``parser``
+    but close to one."""
     import difflib
 
     options = [o for action in parser._actions for o in action.option_strings]
     hints = []
-    for arg in extra:
-        if arg.startswith("--"):
-            close = difflib.get_close_matches(arg.split("=", 1)[0], options, n=1, cutoff=0.8)
+    for arg in args:
+        name = arg.split("=", 1)[0]
+        if name.startswith("--") and name not in options:
+            close = difflib.get_close_matches(name, options, n=1, cutoff=0.8)
             if close:
-                hints.append(f"{arg.split('=', 1)[0]}: did you mean {close[0]}?")
+                hints.append(f"{name}: did you mean {close[0]}?")
+    return hints
+
+
+def _unrecognised(extra: list[str], parser: argparse.ArgumentParser) -> str:
+    """argparse's "unrecognized arguments" message, with the closest option of ``parser``."""
+    hints = _hints(extra, parser)
     return f"unrecognized arguments: {' '.join(extra)}" + (
         f" ({'; '.join(hints)})" if hints else ""
     )
@@ -77,8 +95,9 @@ def _unrecognised(extra: list[str], parser: argparse.ArgumentParser) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
+    _ARGV[:] = list(sys.argv[1:] if argv is None else argv)
     try:
-        args, extra = parser.parse_known_args(list(sys.argv[1:] if argv is None else argv))
+        args, extra = parser.parse_known_args(list(_ARGV))
         if extra:
             # the sub-command's usage, not the top level's, and the closest option
             subparsers = next(

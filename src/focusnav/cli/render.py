@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--t: expected seconds >= 0, got {args.t}")
     if args.seed < 0:
         raise ConfigError(f"--seed: expected an integer >= 0, got {args.seed}")
-    sc = load_scenario(args.scenario, overrides=parse_overrides(args.overrides))
+    sc = load_scenario(args.scenario, overrides=parse_overrides(args.overrides), what="--set")
     world = sc.world
     x, y, yaw = world.start
     if args.pose:

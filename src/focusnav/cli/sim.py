@@ -134,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise ConfigError(f"--seed: expected an integer >= 0, got {args.seed}")
     scenario = load_scenario(
-        args.scenario or DEFAULT_SCENARIO, overrides=parse_overrides(args.overrides)
+        args.scenario or DEFAULT_SCENARIO, overrides=parse_overrides(args.overrides), what="--set"
     )
     out = Path(args.out) if args.out else Path("focusnav-out") / f"{scenario.name}-{args.seed}"
     kw: dict[str, Any] = {}

@@ -18,6 +18,8 @@ grid cell (row 0 = top of the image, column 0 = left): the pixel is the
 from __future__ import annotations
 
 import math
+import numbers
+import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from functools import cache
@@ -27,7 +29,7 @@ from typing import Any, Literal, Self
 
 import numpy as np
 
-from focusnav._util import InputError, did_you_mean
+from focusnav._util import ConfigError, InputError, did_you_mean
 from focusnav.io.stack import FrameSource, Stack, StampPairer, bgr_to_grey
 
 __all__ = [
@@ -529,6 +531,20 @@ class BagRecorder:
         _need_rosbags()
         if storage not in ("mcap", "sqlite3"):
             raise InputError(f"storage: expected 'mcap' or 'sqlite3', got {storage!r}")
+        if not isinstance(path, str | os.PathLike):
+            raise InputError(f"BagRecorder: expected a folder path for the bag, got {path!r}")
+        if camera_topics is not None:
+            if isinstance(camera_topics, str) or not all(
+                isinstance(t, str) and t for t in camera_topics
+            ):
+                raise ConfigError(
+                    f"camera_topics: expected a list of topic names, one per camera, got "
+                    f"{camera_topics!r}"
+                )
+            if len(set(camera_topics)) != len(camera_topics):
+                raise ConfigError(f"camera_topics: expected distinct topics, got {camera_topics!r}")
+        if not isinstance(frame_id, str):
+            raise ConfigError(f"frame_id: expected a string, got {frame_id!r}")
         self.path = Path(path)
         self.storage = storage
         self.camera_topics = list(camera_topics) if camera_topics is not None else None
@@ -577,6 +593,7 @@ class BagRecorder:
     def _write(self, topic: str, msgtype: str, msg: Any, log_ns: int) -> None:
         if self._writer is None:
             raise InputError(f"bag {str(self.path)!r}: write before open() (or after close())")
+        log_ns = _check_ns(log_ns, "log_ns")
         ts = _typestore()
         conn = self._conns.get(topic)
         if conn is None:
@@ -635,10 +652,14 @@ class BagRecorder:
         if imgs.ndim != 3:
             raise InputError(f"images: expected (n, H, W), got shape {imgs.shape}")
         n = imgs.shape[0]
-        if isinstance(stamp_ns, int | np.integer):
-            stamps = [int(stamp_ns)] * n
-        else:
-            stamps = [int(s) for s in stamp_ns]
+        if isinstance(stamp_ns, int | np.integer) and not isinstance(stamp_ns, bool):
+            stamps = [_check_ns(stamp_ns, "stamp_ns")] * n
+        elif isinstance(stamp_ns, str | bytes) or not isinstance(stamp_ns, Sequence | np.ndarray):
+            raise InputError(
+                f"stamp_ns: expected integer nanoseconds, one or one per camera, got {stamp_ns!r}"
+            )
+        else:  # every stamp checked before any image is written: no partial stack
+            stamps = [_check_ns(x, f"stamp_ns[{i}]") for i, x in enumerate(stamp_ns)]
         if len(stamps) != n:
             raise InputError(f"stamp_ns: expected 1 or {n} stamps, got {len(stamps)}")
         if self.camera_topics is None:
@@ -648,7 +669,7 @@ class BagRecorder:
                 f"images: the bag's camera topics are for {len(self.camera_topics)} cameras, "
                 f"got {n}"
             )
-        log = max(stamps) if log_ns is None else int(log_ns)
+        log = max(stamps) if log_ns is None else _check_ns(log_ns, "log_ns")
         for topic, stamp, img in zip(self.camera_topics, stamps, imgs, strict=True):
             self._write(topic, IMAGE, self._image(stamp, img, self.frame_id), log)
 
@@ -670,8 +691,10 @@ class BagRecorder:
             Yaw rate, counter-clockwise positive (``angular.z``).
         """
         for name, value in (("v", v), ("omega", omega)):
-            if not math.isfinite(value):
+            if not (_real(value) and math.isfinite(value)):
                 raise InputError(f"{name}: expected a finite command, got {value!r}")
+        stamp_ns = _check_ns(stamp_ns, "stamp_ns")  # before either topic is written
+        log_ns = stamp_ns if log_ns is None else _check_ns(log_ns, "log_ns")
         ts = _typestore()
         vec = ts.types["geometry_msgs/msg/Vector3"]
         twist = ts.types["geometry_msgs/msg/Twist"](
@@ -686,6 +709,8 @@ class BagRecorder:
 
     def write_status(self, stamp_ns: int, text: str, *, log_ns: int | None = None) -> None:
         """Write a status line (JSON text) on ``/focusnav/status`` (std_msgs/msg/String)."""
+        stamp_ns = _check_ns(stamp_ns, "stamp_ns")
+        log_ns = stamp_ns if log_ns is None else _check_ns(log_ns, "log_ns")
         msg = _typestore().types["std_msgs/msg/String"](data=str(text))
         self._write(
             "/focusnav/status", "std_msgs/msg/String", msg, stamp_ns if log_ns is None else log_ns
@@ -716,8 +741,10 @@ class BagRecorder:
             Yaw rate.
         """
         for name, value in (("x", x), ("y", y), ("yaw", yaw), ("v", v), ("omega", omega)):
-            if not math.isfinite(value):
+            if not (_real(value) and math.isfinite(value)):
                 raise InputError(f"{name}: expected a finite value, got {value!r}")
+        stamp_ns = _check_ns(stamp_ns, "stamp_ns")
+        log_ns = stamp_ns if log_ns is None else _check_ns(log_ns, "log_ns")
         ts = _typestore()
         t = ts.types
         quat = t["geometry_msgs/msg/Quaternion"](
@@ -756,12 +783,10 @@ class BagRecorder:
 
 
 def _check_ns(value: Any, name: str) -> int:
-    try:
-        out = int(value)
-    except (TypeError, ValueError):
-        raise InputError(
-            f"{name}: expected an integer number of nanoseconds, got {value!r}"
-        ) from None
+    # an integer: not a bool, a string (int("123") reads it) or a float (1.7e18 is not exact)
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise InputError(f"{name}: expected an integer number of nanoseconds, got {value!r}")
+    out = int(value)
     if out < 0:
         raise InputError(f"{name}: expected nanoseconds >= 0, got {out}")
     return out
@@ -860,3 +885,8 @@ class SimBagRecorder:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+def _real(x: object) -> bool:
+    """A real number (Python or NumPy), not a bool or a string."""
+    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)

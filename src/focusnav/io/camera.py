@@ -19,6 +19,7 @@ from focusnav.io.stack import (
     bgr_to_grey,
     bgr_to_planes,
     check_layout,
+    check_not_grey,
 )
 
 __all__ = ["CameraSource", "FocusReport", "NoCameraError", "quiet_opencv"]
@@ -178,6 +179,7 @@ class CameraSource(FrameSource):
         #: why a file device's iteration ended (its end was reached), else None
         self.ended: str | None = None
         self.n = 3 if self.layout == "rgb" else len(self.devices)
+        self._grey_checked = self.layout != "rgb"
         self._pairer = StampPairer(
             len(self.devices), slop=slop, names=[f"camera {d}" for d in self.devices]
         )
@@ -259,11 +261,10 @@ class CameraSource(FrameSource):
         self.dropped = sum(self._pairer.dropped)
         if self.layout == "rgb":
             stamp, frame = pair[0]
-            return Stack(
-                images=bgr_to_planes(frame, what=f"camera {self.devices[0]!r}"),
-                stamps=np.full(3, stamp),
-                index=index,
-            )
+            rgb = bgr_to_planes(frame, what=f"camera {self.devices[0]!r}")
+            if not self._grey_checked:
+                self._grey_checked = check_not_grey(rgb, what=f"camera {self.devices[0]!r}")
+            return Stack(images=rgb, stamps=np.full(3, stamp), index=index)
         planes = [
             bgr_to_grey(f, what=f"camera {d!r}")
             for (_, f), d in zip(pair, self.devices, strict=True)

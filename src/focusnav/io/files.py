@@ -17,6 +17,7 @@ from focusnav.io.stack import (
     bgr_to_grey,
     bgr_to_planes,
     check_layout,
+    check_not_grey,
 )
 
 __all__ = ["ImageFileSource", "VideoSource", "expand_paths"]
@@ -163,6 +164,11 @@ class ImageFileSource(FrameSource):
                     f"{p.name} {q.shape[1:]}" for p, q in zip(group, planes, strict=True)
                 )
                 raise InputError(f"stack {index}: images differ in shape: {names}")
+            if len({q.dtype for q in planes}) != 1:  # concatenate would promote them silently
+                names = ", ".join(
+                    f"{p.name} {q.dtype.name}" for p, q in zip(group, planes, strict=True)
+                )
+                raise InputError(f"stack {index}: images differ in depth: {names}")
             images = np.concatenate(planes, axis=0)
             t = index * self.period
             yield Stack(images=images, stamps=np.full(self.n, t), index=index)
@@ -229,6 +235,7 @@ class VideoSource(FrameSource):
 
     def __iter__(self) -> Iterator[Stack]:
         index = 0
+        grey_checked = self.layout != "rgb"
         while self._caps:
             frames: list[np.ndarray | None] = []
             for cap in self._caps:
@@ -245,6 +252,8 @@ class VideoSource(FrameSource):
                 return
             if self.layout == "rgb":
                 images = bgr_to_planes(present[0], what=f"{self.paths[0]} frame {index}")
+                if not grey_checked:
+                    grey_checked = check_not_grey(images, what=str(self.paths[0]))
                 stamps = np.full(3, index / self.fps[0])
             else:
                 planes = [

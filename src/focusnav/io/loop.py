@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import socket
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -20,7 +22,7 @@ from typing import IO, Any, Protocol
 
 import numpy as np
 
-from focusnav._util import ConfigError, InputError
+from focusnav._util import ConfigError, InputError, check_grid
 from focusnav.io.stack import FrameSource, Stack
 
 __all__ = [
@@ -68,6 +70,7 @@ def make_pipeline(
     measure: str | None = None,
     grid: tuple[int, int] | None = None,
     sync_slop_s: float | None = None,
+    rig: Any = None,
 ) -> Any:
     """A :class:`focusnav.runtime.Pipeline` for ``n_cameras`` images per stack.
 
@@ -87,6 +90,10 @@ def make_pipeline(
     sync_slop_s : float, s, optional
         Overrides ``SafetyConfig.sync_slop_s`` (a focus sweep's frames are a few frame
         periods apart by design).
+    rig : Rig, optional
+        The camera rig (default the paper's: three cameras focused at 0.4, 1 and 2 m). For
+        another camera count give a rig with that many focus distances, e.g.
+        ``Rig(focus_m=(0.4, 2.0))`` for two cameras.
     """
     from dataclasses import replace
 
@@ -108,7 +115,12 @@ def make_pipeline(
         cfg = SafetyConfig()
     if sync_slop_s is not None:
         cfg = replace(cfg, sync_slop_s=check_slop(sync_slop_s, what="sync_slop_s"))
-    rig = Rig()
+    if isinstance(n_cameras, bool) or not isinstance(n_cameras, int) or n_cameras < 2:
+        raise ConfigError(f"n_cameras: expected an integer >= 2, got {n_cameras!r}")
+    if rig is None:
+        rig = Rig()
+    elif not isinstance(rig, Rig):
+        raise ConfigError(f"rig: expected a focusnav.Rig, got {rig!r}")
     if cal is not None:
         if cal.n_cameras != n_cameras:
             raise ConfigError(
@@ -119,10 +131,13 @@ def make_pipeline(
         raise ConfigError(
             f"the source delivers {n_cameras} images per stack, but the rig has "
             f"{rig.n_cameras} cameras (focus_m={rig.focus_m}); give one image source per "
-            "camera, nearest focus first (--image-topics, --cameras)"
+            "camera, nearest focus first (--image-topics, --cameras), or a rig with "
+            f"{n_cameras} focus distances (rig=Rig(focus_m=...))"
         )
-    g = tuple(grid) if grid is not None else (cal.grid if cal is not None else rig.grid)
-    grid2 = (int(g[0]), int(g[1]))
+    if grid is not None:
+        grid2 = check_grid(grid, "grid")
+    else:
+        grid2 = cal.grid if cal is not None else rig.grid
     if cal is not None and grid2 != cal.grid:
         raise ConfigError(f"grid: {grid2} differs from the calibration's {cal.grid}")
     rig = rig.with_updates(grid=grid2)
@@ -196,6 +211,10 @@ class UdpSink:
     """Send each cycle's record as one UTF-8 JSON datagram to ``(host, port)``."""
 
     def __init__(self, host: str, port: int) -> None:
+        if not isinstance(host, str) or not host:
+            raise InputError(f"UdpSink host: expected a host name or address, got {host!r}")
+        if isinstance(port, bool) or not isinstance(port, int) or not 0 < port < 65536:
+            raise InputError(f"UdpSink port: expected a port in 1..65535, got {port!r}")
         try:
             infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
         except socket.gaierror as exc:
@@ -429,6 +448,19 @@ def run_live(
         raise InputError(
             f"duration_s: expected a positive finite number of seconds, got {duration_s!r}"
         )
+    if not isinstance(source, FrameSource):
+        raise InputError(f"source: expected a focusnav.io FrameSource, got {source!r}")
+    if not callable(getattr(pipeline, "step", None)):
+        raise InputError(
+            f"pipeline: expected a focusnav.runtime.Pipeline (make_pipeline), got {pipeline!r}"
+        )
+    n_rig = getattr(getattr(pipeline, "rig", None), "n_cameras", None)
+    n_source = getattr(source, "n", None)
+    if isinstance(n_rig, int) and isinstance(n_source, int) and n_rig != n_source:
+        raise InputError(
+            f"source: delivers {n_source} images per stack, but the pipeline's rig has {n_rig} "
+            "cameras (make_pipeline(n_cameras=...))"
+        )
     period = 1.0 / float(rate)
     cfg = getattr(getattr(pipeline, "monitor", None), "config", None)
     timeout = float(getattr(cfg, "frame_timeout_s", math.inf))
@@ -450,8 +482,14 @@ def run_live(
         if t_frame is not None:
             report.latencies_s.append(max(0.0, clock() - t_frame))
 
+    previous: Any = None
+    terminated: list[bool] = []
     try:
+        previous = _catch_sigterm(terminated)
         while True:
+            if terminated:  # at a cycle's boundary: no sink is cut off mid-write
+                report.ended = "terminated (SIGTERM)"
+                break
             if max_steps is not None and report.steps >= max_steps:
                 report.ended = f"{max_steps} cycles done"
                 break
@@ -498,11 +536,28 @@ def run_live(
     except KeyboardInterrupt:
         report.ended = "interrupted"
     finally:
+        _restore_sigterm(previous)
         report.dropped_frames = int(source.dropped)
         _final_stop(pipeline, sinks, max(clock(), last_t))
         if viewer is not None:
             viewer.close()
     return report
+
+
+def _catch_sigterm(flag: list[bool]) -> Any:
+    """Make SIGTERM (``systemctl stop``, ``kill``, a container stopping) end the loop at the
+    next cycle as Ctrl-C does (final stop, sinks closed, a bag finished and readable) instead
+    of killing the process mid-write: the handler appends to ``flag``. Returns the previous
+    handler, to restore. Python sets handlers only on the main thread: elsewhere SIGTERM keeps
+    its way."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, lambda signum, frame: flag.append(True))
+
+
+def _restore_sigterm(previous: Any) -> None:
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _final_stop(pipeline: Any, sinks: Sequence[CommandSink], t: float) -> None:

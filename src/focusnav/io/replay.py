@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -171,10 +172,27 @@ def replay_bag(
         ``out`` exists, a topic is missing or not an image, an unsupported encoding, no
         stack paired or none decoded, or footage of another size than ``expect_size``.
     """
+    if not isinstance(out, str | os.PathLike):
+        raise InputError(f"out: expected a folder path for the output bag, got {out!r}")
+    if not callable(getattr(pipeline, "step", None)):
+        raise InputError(
+            f"pipeline: expected a focusnav.runtime.Pipeline (make_pipeline), got {pipeline!r}"
+        )
+    if expect_size is not None and (
+        not isinstance(expect_size, tuple | list) or len(expect_size) != 2
+    ):
+        raise InputError(f"expect_size: expected (width, height) in px, got {expect_size!r}")
     out_path = Path(out)
     if out_path.exists() or out_path.is_symlink():
         raise InputError(f"bag output {str(out_path)!r} exists already; not overwriting")
     source = BagSource(bag, topics=topics, slop=slop, stamp=stamp)  # validates the topics
+    n_cameras = getattr(getattr(pipeline, "rig", None), "n_cameras", None)
+    if n_cameras is not None and len(source.topics) != n_cameras:
+        source.close()
+        raise InputError(
+            f"topics: {len(source.topics)} image topics, but the pipeline's rig has "
+            f"{n_cameras} cameras; give one topic per camera, nearest focus first"
+        )
     try:
         return _replay(
             source,

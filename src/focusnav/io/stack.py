@@ -179,6 +179,26 @@ def bgr_to_grey(frame: np.ndarray, *, what: str = "frame") -> np.ndarray:
     raise InputError(f"{what}: expected (H, W) or (H, W, 3) pixels, got shape {frame.shape}")
 
 
+def check_not_grey(planes: np.ndarray, *, what: str) -> bool:
+    """Refuse an RGB-multiplexed stack whose three cameras are one picture: OpenCV hands a
+    greyscale video (or a grey camera) over as three equal channels. True once a frame with
+    content was judged (a uniform frame, e.g. black while a camera starts, says nothing).
+
+    Raises
+    ------
+    InputError
+        The channels of a frame with content are identical.
+    """
+    if int(planes[0].max()) == int(planes[0].min()):
+        return False
+    if (planes[0] == planes[1]).all() and (planes[1] == planes[2]).all():
+        raise InputError(
+            f"{what}: layout 'rgb' needs colour frames with one camera per channel, but the "
+            "three channels are identical (a greyscale video or camera)"
+        )
+    return True
+
+
 def bgr_to_planes(frame: np.ndarray, *, what: str = "frame") -> np.ndarray:
     """Split an RGB-multiplexed frame as OpenCV delivers it (B, G, R order) into cameras.
 

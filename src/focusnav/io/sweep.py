@@ -204,6 +204,11 @@ class SweepSource(FrameSource):
                         f"sweep stack {index}: frame {k} is {frame.images.shape[1:]}, "
                         f"expected {images[0].shape}"
                     )
+                if images and frame.images.dtype != images[0].dtype:  # no silent promotion
+                    raise InputError(
+                        f"sweep stack {index}: frame {k} is {frame.images.dtype.name}, "
+                        f"expected {images[0].dtype.name} like frame 0"
+                    )
                 images.append(frame.images[0])
                 stamps.append(float(frame.stamps[0]))
             motion = [

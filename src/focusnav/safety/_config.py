@@ -318,6 +318,29 @@ class SafetyConfig:
         d = asdict(self)
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items() if v is not None}
 
+    def check_grid(self, grid: tuple[int, int]) -> None:
+        """Raise :class:`ConfigError` when the settings do not fit a depth-map ``grid``: the
+        corridor's and floor's rows, the corridor's columns, and an ``unknown_stop_cells``
+        larger than the corridor (which could then never stop the robot)."""
+        rows, cols = grid
+        if self.corridor_rows > rows or self.floor_rows > rows:
+            raise ConfigError(
+                f"safety: corridor_rows ({self.corridor_rows}) and floor_rows "
+                f"({self.floor_rows}) must not exceed the grid's {rows} rows"
+            )
+        if self.corridor_cols is not None and self.corridor_cols[1] > cols:
+            raise ConfigError(
+                f"safety.corridor_cols: {self.corridor_cols} exceeds the grid's {cols} columns"
+            )
+        c0, c1 = self.corridor_cols if self.corridor_cols is not None else (0, cols)
+        corridor_cells = self.corridor_rows * (c1 - c0)
+        if self.unknown_stop_cells > corridor_cells:
+            raise ConfigError(
+                f"safety.unknown_stop_cells: {self.unknown_stop_cells} is more than the "
+                f"{corridor_cells} cells of the forward corridor ({self.corridor_rows} rows x "
+                f"{c1 - c0} columns), so the corridor could never stop the robot"
+            )
+
     # ------------------------------------------------------------- stopping check
     def close_band_for(self, rig: Rig | None) -> float:
         """The close band in metres: ``close_band_m`` or the rig's near crossover."""

@@ -218,24 +218,8 @@ class SafetyMonitor:
             )
         self.n_cameras = int(n_cameras)
         self.grid: tuple[int, int] = check_grid(grid, "SafetyMonitor: grid")
-        rows, cols = self.grid
-        if cfg.corridor_rows > rows or cfg.floor_rows > rows:
-            raise ConfigError(
-                f"safety: corridor_rows ({cfg.corridor_rows}) and floor_rows ({cfg.floor_rows}) "
-                f"must not exceed the grid's {rows} rows"
-            )
-        if cfg.corridor_cols is not None and cfg.corridor_cols[1] > cols:
-            raise ConfigError(
-                f"safety.corridor_cols: {cfg.corridor_cols} exceeds the grid's {cols} columns"
-            )
-        c0, c1 = cfg.corridor_cols if cfg.corridor_cols is not None else (0, cols)
-        corridor_cells = cfg.corridor_rows * (c1 - c0)
-        if cfg.unknown_stop_cells > corridor_cells:
-            raise ConfigError(
-                f"safety.unknown_stop_cells: {cfg.unknown_stop_cells} is more than the "
-                f"{corridor_cells} cells of the forward corridor ({cfg.corridor_rows} rows x "
-                f"{c1 - c0} columns), so the corridor could never stop the robot"
-            )
+        rows = self.grid[0]
+        cfg.check_grid(self.grid)
         floor: tuple[int, ...] | None
         if expected_floor is not None:
             if (
@@ -407,7 +391,10 @@ class SafetyMonitor:
             st = np.full(n, t, dtype=np.float64)
         else:
             try:
-                st = np.asarray(stamps, dtype=np.float64).reshape(-1)
+                raw = np.asarray(stamps)
+                if raw.dtype.kind not in "iuf" or raw.ndim != 1:  # bools and text are no time
+                    raise TypeError
+                st = raw.astype(np.float64)
             except (TypeError, ValueError):
                 self._latch(t, "bad_input", f"stamps: expected {n} numbers, got {stamps!r}")
                 return None

@@ -29,7 +29,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from focusnav._util import ConfigError, FocusnavError
+from focusnav._util import ConfigError, FocusnavError, did_you_mean
 from focusnav.sweep._spec import DEFAULT_EPISODE_FN, Episode, SweepSpec
 from focusnav.sweep._store import RESULTS_NAME, ResultStore, check_out_dir, record_for, require
 
@@ -107,7 +107,11 @@ def resolve_episode_fn(name: str) -> EpisodeFn:
         ) from None
     fn = getattr(mod, fn_name, None)
     if not callable(fn):
-        raise ConfigError(f"episode function {name!r}: {mod_name!r} has no function {fn_name!r}")
+        names = [k for k, v in vars(mod).items() if callable(v) and not k.startswith("_")]
+        raise ConfigError(
+            f"episode function {name!r}: {mod_name!r} has no function {fn_name!r}"
+            f"{did_you_mean(fn_name, names)}"
+        )
     return fn
 
 
@@ -241,7 +245,7 @@ def _refuse_in_spawned_worker() -> None:
     reports the same hint (:func:`cluster`).
     """
     if getattr(multiprocessing.current_process(), "_inheriting", False):
-        raise SystemExit(f"focusnav: error: a sweep worker cannot start: {_MAIN_GUARD_HINT}")
+        raise SystemExit(1)  # quietly: the parent reports it once, with the hint
 
 
 def dask_setup(worker: Any) -> None:
@@ -329,7 +333,7 @@ def check_simulator_inputs(spec: SweepSpec) -> None:
         for combo in itertools.product(*[values for _, values in spec.params]):
             overrides = {k: override_value(v) for k, v in zip(names, combo, strict=True)}
             try:
-                scen = load_scenario(scenario, overrides=overrides)
+                scen = load_scenario(scenario, overrides=overrides, what="sweep parameter")
                 # what simulate() builds before its first cycle (the simulator's own checks)
                 simrun._build_faults(scen, None, np.random.default_rng(0))
                 simrun._build_renderer(scen)
@@ -498,12 +502,20 @@ def run_sweep(
                             "run the same sweep again to resume"
                         ) from None
                     except Exception as exc:  # the worker died running it: record, go on
+                        why = f"{type(exc).__name__}: {exc}"
+                        if type(exc).__name__ == "KilledWorker":
+                            why = (
+                                "KilledWorker: the worker process running this episode died "
+                                "(a crash in native code, the out-of-memory killer or a kill "
+                                "signal), on each try Dask made; rerun it alone with --serial "
+                                f"to see how. Dask: {exc}"
+                            )
                         record = record_for(
                             ep,
                             label=label,
                             status="error",
                             metrics=None,
-                            error=f"{type(exc).__name__}: {exc}",
+                            error=why,
                             traceback="".join(tb.format_exception(exc)),
                             worker="",
                             finished_at=datetime.now(UTC).isoformat(timespec="seconds"),

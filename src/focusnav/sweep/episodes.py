@@ -263,7 +263,7 @@ def floor_pattern_episode(episode: Episode) -> dict[str, Any]:
     from focusnav.sweep._replay import _LETTER, _Tap, label_text
 
     t0 = time.perf_counter()
-    scen = load_scenario(episode.scenario, overrides=sim_overrides(episode))
+    scen = load_scenario(episode.scenario, overrides=sim_overrides(episode), what="sweep parameter")
     tap = _Tap(simrun._build_pipeline(scen, None), keep=1)
     simrun.simulate(
         scen,

@@ -153,7 +153,10 @@ def _resolve(name_or_path: str | Path) -> Path:
 
 
 def load_scenario(
-    name_or_path: str | Path, *, overrides: Mapping[str, Any] | None = None
+    name_or_path: str | Path,
+    *,
+    overrides: Mapping[str, Any] | None = None,
+    what: str = "overrides",
 ) -> Scenario:
     """Load a shipped scenario by name, or a scenario TOML file by path.
 
@@ -163,6 +166,9 @@ def load_scenario(
         ``"empty-floor"``, ``"memorial-court"``, ... (see :func:`list_scenarios`) or a file.
     overrides : mapping of str to value, optional
         Dotted key paths to set before validation (see :func:`apply_overrides`).
+    what : str
+        What to call the overrides in errors: ``"--set"`` on the command line (an error
+        then reads ``--set rig.height=9 (on doorway.toml): ...``).
 
     Raises
     ------
@@ -179,15 +185,16 @@ def load_scenario(
     source = str(p) if p.parent != _scenario_dir() else p.name
     if not overrides:
         return scenario_from_dict(base, source=source)
-    data = apply_overrides(base, overrides, source="--set")
+    data = apply_overrides(base, overrides, source=what)
     try:
         return scenario_from_dict(data, source=source)
     except ConfigError as exc:
-        raise _blame_override(exc, base, overrides, source) from None
+        raise _blame_override(exc, base, overrides, source, what) from None
 
 
-def _setting(key: str, value: Any) -> str:
-    """``--set KEY=VALUE`` as the user would have typed it (the value in TOML)."""
+def _setting(key: str, value: Any, what: str = "--set") -> str:
+    """``--set KEY=VALUE`` as the user would have typed it (the value in TOML); an override
+    given in Python as ``overrides KEY=VALUE``."""
 
     def toml(v: Any) -> str:
         if isinstance(v, bool):
@@ -198,11 +205,15 @@ def _setting(key: str, value: Any) -> str:
             return "[" + ",".join(toml(x) for x in v) + "]"
         return str(v)
 
-    return f"--set {key}={toml(value)}"
+    return f"{what} {key}={toml(value)}"
 
 
 def _blame_override(
-    exc: ConfigError, base: dict[str, Any], overrides: Mapping[str, Any], source: str
+    exc: ConfigError,
+    base: dict[str, Any],
+    overrides: Mapping[str, Any],
+    source: str,
+    what: str = "--set",
 ) -> ConfigError:
     """The error of a scenario with overrides, blamed on the first override that causes it
     (the file itself when it fails without them)."""
@@ -217,8 +228,9 @@ def _blame_override(
             scenario_from_dict(apply_overrides(base, dict(items[:n])), source=source)
         except ConfigError:
             key, value = items[n - 1]
-            return ConfigError(f"{_setting(key, value)} (on {source}): {msg}")
-    return ConfigError(f"{', '.join(_setting(k, v) for k, v in items)} (on {source}): {msg}")
+            return ConfigError(f"{_setting(key, value, what)} (on {source}): {msg}")
+    joined = ", ".join(_setting(k, v, what) for k, v in items)
+    return ConfigError(f"{joined} (on {source}): {msg}")
 
 
 #: Hostile-input limits of scenario/world files, checked before parsing.
@@ -380,16 +392,15 @@ def apply_overrides(
 
     out: dict[str, Any] = copy.deepcopy(dict(data))
     pre = f"{source}: " if source else ""
+    label = pre or "overrides: "
     if not isinstance(overrides, Mapping):
         raise ConfigError(
-            f"{pre}overrides: expected a mapping of dotted keys to values, such as "
+            f"{label}expected a mapping of dotted keys to values, such as "
             f"{{'rig.height_m': 0.7}}, got {overrides!r}"
         )
     for dotted, value in overrides.items():
         if not isinstance(dotted, str):
-            raise ConfigError(
-                f"{pre}overrides: expected dotted keys such as 'rig.height_m', got {dotted!r}"
-            )
+            raise ConfigError(f"{label}expected dotted keys such as 'rig.height_m', got {dotted!r}")
         if isinstance(value, tuple):  # as a list, the form a file gives (world.start, ...)
             value = list(value)
         _check_big_ints(value, pre, dotted)
@@ -552,7 +563,7 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario
         raise ConfigError(f"{pre}world: missing (a [world] table is required)")
     world = world_from_dict(data["world"], source=source, path="world")
     check_start(world, robot, source=source)
-    safety, faults = _safety_and_faults(data, pre)
+    safety, faults = _safety_and_faults(data, pre, rig)
     controller = _controller_options(data, rig, robot, pre)
     if not world.name:
         world = _renamed(world, name)
@@ -609,15 +620,22 @@ def check_start(world: World, robot: Nomad150, *, source: str = "") -> None:
             )
 
 
-def _safety_and_faults(data: Mapping[str, Any], pre: str) -> tuple[dict[str, Any], tuple[Any, ...]]:
-    """The ``[safety]`` table (validated as a SafetyConfig) and the ``[[faults]]`` list."""
+def _safety_and_faults(
+    data: Mapping[str, Any], pre: str, rig: Rig
+) -> tuple[dict[str, Any], tuple[Any, ...]]:
+    """The ``[safety]`` table (validated as a SafetyConfig, on the rig's grid) and the
+    ``[[faults]]`` list."""
     from focusnav.safety import SafetyConfig
     from focusnav.sim.faults import parse_faults
 
     safety = data.get("safety", {})
     if not isinstance(safety, Mapping):
         raise ConfigError(f"{pre}safety: expected a table, got {safety!r}")
-    SafetyConfig.from_dict(safety, source=f"{pre}safety")
+    cfg = SafetyConfig.from_dict(safety, source=f"{pre}safety")
+    try:
+        cfg.check_grid(rig.grid)
+    except ConfigError as exc:
+        raise ConfigError(f"{pre}{exc}") from None
     faults = data.get("faults", [])
     if not isinstance(faults, list):
         raise ConfigError(f"{pre}faults: expected a list of [[faults]] tables, got {faults!r}")
@@ -661,7 +679,11 @@ def check_scenario(scenario: Any) -> None:
         SensorModel(**scenario.sensor)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{pre}sensor: {exc}") from None
-    SafetyConfig.from_dict(scenario.safety, source=f"{pre}safety")
+    try:
+        SafetyConfig.from_dict(scenario.safety, source=f"{pre}safety").check_grid(scenario.rig.grid)
+    except ConfigError as exc:
+        msg = str(exc)
+        raise ConfigError(msg if msg.startswith(pre) else f"{pre}{msg}") from None
     _controller_options({"controller": scenario.controller}, scenario.rig, scenario.robot, pre)
     _check_rig_for_loop(scenario.rig, pre)
     check_start(scenario.world, scenario.robot, source=f"scenario {scenario.name!r}")
