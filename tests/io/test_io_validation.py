@@ -522,3 +522,57 @@ def test_layout_rgb_refuses_a_greyscale_video(tmp_path: Path, stacks: list[np.nd
     vw.release()
     with pytest.raises(InputError, match=r"layout .rgb. needs colour frames .* identical"):
         list(VideoSource([f], layout="rgb"))
+
+
+def test_io_argument_types_are_named() -> None:
+    from focusnav import InputError
+    from focusnav.io import BagRecorder, BagSource, CameraSource, ImageFileSource, VideoSource
+    from focusnav.io.bags import labels_to_mono8, mono8_to_labels
+    from focusnav.io.stack import StampPairer, bgr_to_grey
+
+    cases = [
+        (lambda: VideoSource(None), "paths: expected a video file"),  # type: ignore[arg-type]
+        (lambda: VideoSource("x.avi", fps=-1), "fps: expected a positive frame rate"),
+        (lambda: bgr_to_grey(np.zeros((4, 4, 3))), "expected uint8, uint16 or float32 colour"),
+        (lambda: bgr_to_grey([[1]]), "expected an ndarray of pixels"),  # type: ignore[arg-type]
+        (lambda: StampPairer(2, slop=True), "slop: expected a finite number"),
+        (lambda: StampPairer(2, slop=0.1, max_queue=0), "max_queue: expected an integer >= 1"),
+        (lambda: labels_to_mono8(np.array([[np.nan, 1.0]])), "expected integer labels"),
+        (lambda: mono8_to_labels(np.array([[300]])), r"expected mono8 pixels 0\.\.255, got 300"),
+        (lambda: ImageFileSource(per_camera="a/*.png"), "per_camera: expected one glob or list"),
+        (lambda: ImageFileSource(123), "files: expected a file, a glob or a list"),  # type: ignore[arg-type]
+        (lambda: CameraSource("/dev/video0"), "devices: expected a list of camera indices"),  # type: ignore[arg-type]
+        (lambda: BagSource("x", topics="/a"), "topics: expected a list of image topics"),  # type: ignore[arg-type]
+        (lambda: BagSource(None, topics=["/a", "/b"]), "bag: expected a rosbag2 folder"),  # type: ignore[arg-type]
+        (lambda: BagRecorder(None), "expected a folder path for the bag"),  # type: ignore[arg-type]
+    ]
+    for make, match in cases:
+        with pytest.raises(InputError, match=match):
+            make()
+
+
+def test_bag_recorder_checks_stamps_before_it_writes(tmp_path: Path) -> None:
+    from focusnav import ConfigError, InputError
+    from focusnav.io import BagRecorder
+
+    with pytest.raises(ConfigError, match="camera_topics: expected a list of topic names"):
+        BagRecorder(tmp_path / "a", camera_topics="/cam")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="camera_topics: expected distinct topics"):
+        BagRecorder(tmp_path / "a", camera_topics=["/x", "/x", "/y"])
+    img = np.zeros((3, 8, 8), np.uint8)
+    t0 = 1_700_000_000_000_000_000
+    with BagRecorder(tmp_path / "b") as b:
+        for stamp, match in (
+            (1.7e18, "expected integer nanoseconds"),
+            ("123", "expected integer nanoseconds"),
+            ([t0, -5, t0], r"stamp_ns\[1\]: expected nanoseconds >= 0"),
+        ):
+            with pytest.raises(InputError, match=match):
+                b.write_images(stamp, img)  # type: ignore[arg-type]
+        with pytest.raises(InputError, match="stamp_ns: expected nanoseconds >= 0"):
+            b.write_cmd(-1, 0.1, 0.0)
+        with pytest.raises(InputError, match="v: expected a finite command"):
+            b.write_cmd(t0, "0.1", 0.0)  # type: ignore[arg-type]
+        with pytest.raises(InputError, match="stamp_ns: expected an integer"):
+            b.write_status("abc", "x")  # type: ignore[arg-type]
+        assert b.counts == {}  # nothing half-written

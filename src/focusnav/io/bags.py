@@ -94,6 +94,8 @@ def labels_to_mono8(labels: np.ndarray) -> np.ndarray:
     a = np.asarray(labels)
     if a.ndim != 2:
         raise InputError(f"labels: expected a (rows, cols) array, got shape {a.shape}")
+    if a.dtype.kind not in "iu":  # a float label (or NaN) is no label
+        raise InputError(f"labels: expected integer labels, got dtype {a.dtype.name}")
     if a.size and (a.min() < -2 or a.max() > 253):
         raise InputError(f"labels: expected values -2..253, got {a.min()}..{a.max()}")
     out = a.astype(np.int16)
@@ -104,7 +106,12 @@ def labels_to_mono8(labels: np.ndarray) -> np.ndarray:
 
 def mono8_to_labels(image: np.ndarray) -> np.ndarray:
     """Inverse of :func:`labels_to_mono8`: (rows, cols) uint8 -> int8 labels."""
-    a = np.asarray(image, dtype=np.uint8)
+    raw = np.asarray(image)
+    if raw.dtype.kind not in "iu":
+        raise InputError(f"image: expected mono8 pixels 0..255, got dtype {raw.dtype.name}")
+    if raw.size and (raw.min() < 0 or raw.max() > 255):
+        raise InputError(f"image: expected mono8 pixels 0..255, got {raw.min()}..{raw.max()}")
+    a = raw.astype(np.uint8)
     out = a.astype(np.int16)
     out[a == DEPTH_UNKNOWN] = -1
     out[a == DEPTH_INVALID] = -2
@@ -326,6 +333,13 @@ class BagSource(FrameSource):
         stamp: StampKind = "header",
     ) -> None:
         super().__init__()
+        if not isinstance(path, str | os.PathLike):
+            raise InputError(f"bag: expected a rosbag2 folder or file path, got {path!r}")
+        if isinstance(topics, str) or not isinstance(topics, Sequence):
+            raise InputError(
+                f"topics: expected a list of image topics, one per camera (nearest focus first), "
+                f"got {topics!r}"
+            )
         self.path = Path(path)
         self.topics = [str(t) for t in topics]
         if len(self.topics) < 2:

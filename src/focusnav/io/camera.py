@@ -6,6 +6,7 @@ import math
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -161,7 +162,12 @@ class CameraSource(FrameSource):
         import cv2
 
         self.layout = check_layout(layout)
-        self.devices = list(devices)
+        if isinstance(devices, str | bytes | Path) or not isinstance(devices, Sequence):
+            raise InputError(
+                f"devices: expected a list of camera indices or video files, one per camera, "
+                f"got {devices!r}"
+            )
+        self.devices = [str(d) if isinstance(d, Path) else d for d in devices]
         if not self.devices:
             raise InputError("devices: expected at least one camera, got none")
         if self.layout == "rgb" and len(self.devices) != 1:

@@ -6,6 +6,7 @@ import glob as _glob
 import math
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -45,7 +46,12 @@ def expand_paths(pattern: PathLike | Sequence[PathLike], *, what: str = "paths")
     InputError
         When a glob matches nothing or a named file does not exist.
     """
-    items = [pattern] if isinstance(pattern, str | Path) else list(pattern)
+    if isinstance(pattern, str | Path):
+        items: list[Any] = [pattern]
+    elif isinstance(pattern, Sequence) and not isinstance(pattern, bytes):
+        items = list(pattern)
+    else:
+        raise InputError(f"{what}: expected a file, a glob or a list of them, got {pattern!r}")
     if not items:
         raise InputError(f"{what}: expected at least one file or glob, got none")
     out: list[Path] = []
@@ -124,6 +130,10 @@ class ImageFileSource(FrameSource):
             raise InputError("ImageFileSource: give exactly one of files or per_camera")
         groups: list[list[Path]]
         if per_camera is not None:
+            if isinstance(per_camera, str | Path) or not isinstance(per_camera, Sequence):
+                raise InputError(
+                    f"per_camera: expected one glob or list per camera, got {per_camera!r}"
+                )
             if self.layout == "rgb":
                 raise InputError("per_camera: an RGB-multiplexed file holds all cameras already")
             lists = [expand_paths(p, what=f"per_camera[{k}]") for k, p in enumerate(per_camera)]
@@ -208,6 +218,17 @@ class VideoSource(FrameSource):
         import cv2
 
         self.layout = check_layout(layout)
+        if not isinstance(paths, str | Path) and not (
+            isinstance(paths, Sequence) and all(isinstance(p, str | Path) for p in paths)
+        ):
+            raise InputError(f"paths: expected a video file or a list of them, got {paths!r}")
+        if fps is not None and (
+            isinstance(fps, bool)
+            or not isinstance(fps, int | float)
+            or not math.isfinite(fps)
+            or fps <= 0
+        ):
+            raise InputError(f"fps: expected a positive frame rate, got {fps!r}")
         self.paths = [Path(p) for p in ([paths] if isinstance(paths, str | Path) else paths)]
         if not self.paths:
             raise InputError("paths: expected at least one video, got none")

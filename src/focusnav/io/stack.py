@@ -168,6 +168,21 @@ def bgr_to_grey(frame: np.ndarray, *, what: str = "frame") -> np.ndarray:
     """
     import cv2
 
+    if not isinstance(frame, np.ndarray):
+        raise InputError(f"{what}: expected an ndarray of pixels, got {type(frame).__name__}")
+    if (
+        frame.ndim == 3
+        and frame.shape[2] in (3, 4)
+        and frame.dtype
+        not in (
+            np.uint8,
+            np.uint16,
+            np.float32,
+        )
+    ):  # what OpenCV's colour conversion takes
+        raise InputError(
+            f"{what}: expected uint8, uint16 or float32 colour pixels, got {frame.dtype.name}"
+        )
     if frame.ndim == 2:
         return frame
     if frame.ndim == 3 and frame.shape[2] == 1:
@@ -258,8 +273,12 @@ class StampPairer:
     ) -> None:
         if not isinstance(n, int) or n < 1:
             raise InputError(f"n: expected an int >= 1, got {n!r}")
-        if not (isinstance(slop, int | float) and math.isfinite(slop) and slop >= 0):
+        if isinstance(slop, bool) or not (
+            isinstance(slop, int | float) and math.isfinite(slop) and slop >= 0
+        ):
             raise InputError(f"slop: expected a finite number of seconds >= 0, got {slop!r}")
+        if isinstance(max_queue, bool) or not isinstance(max_queue, int) or max_queue < 1:
+            raise InputError(f"max_queue: expected an integer >= 1, got {max_queue!r}")
         if names is not None and len(names) != n:
             raise InputError(f"names: expected {n} names, got {len(names)}")
         self.n = n
