@@ -190,3 +190,67 @@ def test_depth_cli_takes_the_calibration(
     assert main(["depth", *small, "--calibration", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("focusnav: error:") and "the focal stack is 160x90 px" in err
+
+
+def test_calibration_values_are_whole_and_in_range(tmp_path: Path, floor: list[np.ndarray]) -> None:
+    import dataclasses
+
+    from focusnav import ConfigError, InputError
+    from focusnav.io import save_calibration
+
+    cal = calibrate_floor(floor)
+    odd = dataclasses.replace(
+        cal, source="cam\r1\x7f", row_margin=np.array([np.inf, *cal.row_margin[1:]])
+    )
+    back = load_calibration(save_calibration(odd, tmp_path / "odd.toml"))
+    assert back.source == "cam\r1\x7f" and back.row_margin[0] == np.inf
+    text = save_calibration(cal, tmp_path / "rig.toml").read_text()
+    for old, new, match in (
+        ("frames = ", "frames = 'six' # ", r"frames: expected an integer >= 0, got 'six'"),
+        ("n_cameras = 3", "n_cameras = 3.5", r"rig\.n_cameras: expected an integer >= 2"),
+        ("width_px = ", "width_px = -", r"rig\.width_px: expected an integer >= 1"),
+    ):
+        f = tmp_path / "bad.toml"
+        f.write_text(text.replace(old, new, 1))
+        with pytest.raises(ConfigError, match=match):
+            load_calibration(f)
+    cells = text[text.index("cells = [") :].split("]", 2)
+    bad_cell = text.replace(
+        cells[0] + "]", cells[0].replace("[", "[7, ", 2).replace("[7, ", "[", 1) + "]", 1
+    )
+    f = tmp_path / "cell.toml"
+    f.write_text(bad_cell)
+    with pytest.raises(ConfigError, match=r"floor\.cells: expected labels -2\.\.2"):
+        load_calibration(f)
+    with pytest.raises(InputError, match="is a folder"):
+        save_calibration(cal, tmp_path)
+    with pytest.raises(InputError, match="cannot write it"):
+        save_calibration(cal, tmp_path / "missing" / "c.toml")
+    with pytest.raises(InputError, match="expected a Calibration"):
+        save_calibration(None, tmp_path / "c.toml")  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="expected a file path"):
+        load_calibration(None)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"min_frames": 0}, "min_frames: expected an integer >= 1"),
+        ({"floor_rows": 0}, "floor_rows: expected an integer >= 1"),
+        ({"floor_rows": 9}, "floor_rows: 9 is more than the grid's 5 rows"),
+        ({"min_agreement": float("nan")}, r"min_agreement: expected a fraction 0\.\.1"),
+        ({"min_agreement": -1}, r"min_agreement: expected a fraction 0\.\.1"),
+    ],
+)
+def test_calibrate_floor_checks_its_options(kwargs: dict, match: str) -> None:
+    from focusnav import InputError
+
+    with pytest.raises(InputError, match=match):
+        calibrate_floor([], **kwargs)
+
+
+def test_calibrate_floor_takes_a_sources_stacks(floor: list[np.ndarray]) -> None:
+    from focusnav.io import Stack
+
+    stacks = [Stack(images=f, stamps=np.zeros(len(f)), index=i) for i, f in enumerate(floor)]
+    assert calibrate_floor(stacks).floor_labels == calibrate_floor(floor).floor_labels

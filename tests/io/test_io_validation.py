@@ -576,3 +576,29 @@ def test_bag_recorder_checks_stamps_before_it_writes(tmp_path: Path) -> None:
         with pytest.raises(InputError, match="stamp_ns: expected an integer"):
             b.write_status("abc", "x")  # type: ignore[arg-type]
         assert b.counts == {}  # nothing half-written
+
+
+def test_an_interrupted_replay_keeps_its_summary(
+    tmp_path: Path, stacks: list[np.ndarray], no_self_test: Path
+) -> None:
+    import json as _json
+
+    from focusnav.io import replay_bag
+
+    bag = write_bag(tmp_path / "in", stacks[:8], times_s=[0.25 * i for i in range(8)])
+    pipe = make_pipeline(n_cameras=3, safety=no_self_test)
+    calls = []
+    real_step = pipe.step
+
+    def step(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        if len(calls) == 5:
+            raise KeyboardInterrupt  # Ctrl-C during the fifth cycle
+        return real_step(*args, **kwargs)
+
+    pipe.step = step  # type: ignore[method-assign]
+    with pytest.raises(KeyboardInterrupt):
+        replay_bag(bag, topics=TOPICS, out=tmp_path / "out", pipeline=pipe, progress=False)
+    summary = _json.loads((tmp_path / "out" / "focusnav_summary.json").read_text())
+    assert summary["stacks"] == 4
+    assert (tmp_path / "out" / "metadata.yaml").is_file()

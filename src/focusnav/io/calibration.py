@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import tomllib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -45,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from focusnav._util import ConfigError, InputError, did_you_mean
+from focusnav._util import ConfigError, InputError, check_grid, did_you_mean
 
 __all__ = [
     "Calibration",
@@ -283,7 +284,16 @@ def calibrate_floor(
         raise InputError(f"min_margin: expected a ratio >= 1, got {min_margin!r}")
     if not (isinstance(min_stability, int | float) and 0 <= min_stability <= 1):
         raise InputError(f"min_stability: expected a fraction 0..1, got {min_stability!r}")
-    frames = [np.asarray(s) for s in stacks]
+    if not (isinstance(min_agreement, int | float) and 0 <= min_agreement <= 1):
+        raise InputError(f"min_agreement: expected a fraction 0..1, got {min_agreement!r}")
+    for name, value in (("min_frames", min_frames), ("floor_rows", floor_rows)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise InputError(f"{name}: expected an integer >= 1, got {value!r}")
+    grid = check_grid(grid, "grid")
+    if floor_rows > grid[0]:
+        raise InputError(f"floor_rows: {floor_rows} is more than the grid's {grid[0]} rows")
+    # a source's Stack objects (focusnav.io sources yield them) stand for their images
+    frames = [np.asarray(getattr(s, "images", s)) for s in stacks]
     if len(frames) < min_frames:
         raise InputError(
             f"calibration clip: expected at least {min_frames} stacks, got {len(frames)}"
@@ -403,19 +413,43 @@ def _toml_list(values: Iterable[Any]) -> str:
     out = []
     for v in values:
         if isinstance(v, float | np.floating):
-            out.append(repr(float(v)) if math.isfinite(float(v)) else "nan")
+            f = float(v)  # TOML spells the non-finite floats inf, -inf and nan
+            out.append(
+                repr(f) if math.isfinite(f) else ("nan" if f != f else ("inf" if f > 0 else "-inf"))
+            )
         else:
             out.append(str(int(v)))
     return "[" + ", ".join(out) + "]"
 
 
 def _toml_str(text: str) -> str:
-    return '"' + text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    """A TOML basic string: backslash, quote and every control character escaped."""
+    out = []
+    for ch in text:
+        if ch in ('"', "\\"):
+            out.append("\\" + ch)
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
 
 
 def save_calibration(cal: Calibration, path: str | Path) -> Path:
-    """Write ``cal`` as TOML (format in the module docstring); returns the path."""
+    """Write ``cal`` as TOML (format in the module docstring); returns the path.
+
+    Raises
+    ------
+    InputError
+        ``cal`` is no :class:`Calibration`, or ``path`` is no file path or cannot be written.
+    """
+    if not isinstance(cal, Calibration):
+        raise InputError(f"cal: expected a Calibration, got {type(cal).__name__}")
+    if not isinstance(path, str | os.PathLike):
+        raise InputError(f"path: expected a file path for the calibration, got {path!r}")
     p = Path(path)
+    if p.is_dir():
+        raise InputError(f"calibration {str(p)!r}: is a folder; give a file name (e.g. cal.toml)")
     lines = [
         "# focusnav calibration, written by `focusnav calibrate` (see focusnav.io.calibration)",
         f"format = {_toml_str(FORMAT)}",
@@ -450,7 +484,12 @@ def save_calibration(cal: Calibration, path: str | Path) -> Path:
         f"row_agreement = {_toml_list(cal.row_agreement)}",
         "",
     ]
-    p.write_text("\n".join(lines), encoding="utf-8")
+    try:
+        p.write_text("\n".join(lines), encoding="utf-8")
+    except OSError as exc:
+        raise InputError(
+            f"calibration {str(p)!r}: cannot write it ({exc.strerror or exc})"
+        ) from None
     return p
 
 
@@ -480,6 +519,8 @@ def load_calibration(path: str | Path) -> Calibration:
     """
     from focusnav.perception import MEASURES, GainNormalisation
 
+    if not isinstance(path, str | os.PathLike):
+        raise InputError(f"calibration: expected a file path, got {path!r}")
     p = Path(path)
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
@@ -499,13 +540,32 @@ def load_calibration(path: str | Path) -> Calibration:
             raise ConfigError(f"{p}: missing the [{name}] table")
     rig = _keys(data["rig"], _RIG_KEYS, "rig", p)
     floor = _keys(data["floor"], _FLOOR_KEYS, "floor", p)
+
+    def whole(value: Any, name: str, least: int) -> int:
+        # an integer as the file wrote it: 3.5 cameras or a label of 1.9 is a damaged file
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            raise ConfigError(f"{p}: {name}: expected an integer >= {least}, got {value!r}")
+        return value
+
     try:
-        n = int(rig["n_cameras"])
-        grid_l = [int(x) for x in rig["grid"]]
+        n = whole(rig["n_cameras"], "rig.n_cameras", 2)
+        grid_l = [whole(x, "rig.grid", 1) for x in rig["grid"]]
         measure = str(rig["measure"])
-        width, height = int(rig["width_px"]), int(rig["height_px"])
-        labels = tuple(int(x) for x in floor["labels"])
-        cells = np.asarray(floor["cells"], dtype=np.int8)
+        width = whole(rig["width_px"], "rig.width_px", 1)
+        height = whole(rig["height_px"], "rig.height_px", 1)
+        labels = tuple(whole(x, "floor.labels", 0) for x in floor["labels"])
+        cell_rows = floor["cells"]
+        if not isinstance(cell_rows, list) or not all(isinstance(r, list) for r in cell_rows):
+            raise ConfigError(f"{p}: floor.cells: expected a list of rows, got {cell_rows!r}")
+        for row in cell_rows:
+            for x in row:
+                if isinstance(x, bool) or not isinstance(x, int) or not -2 <= x < n:
+                    raise ConfigError(
+                        f"{p}: floor.cells: expected labels -2..{n - 1} (UNKNOWN -1, INVALID "
+                        f"-2), got {x!r}"
+                    )
+        cells = np.asarray(cell_rows, dtype=np.int8)
+        frames = whole(data.get("frames", 0), "frames", 0)
         row_margin = np.asarray(floor["row_margin"], dtype=np.float64)
         row_min = np.asarray(floor["row_min_margin"], dtype=np.float64)
         row_stab = np.asarray(floor["row_stability"], dtype=np.float64)
@@ -561,6 +621,6 @@ def load_calibration(path: str | Path) -> Calibration:
         measure=measure,
         width_px=width,
         height_px=height,
-        frames=int(data.get("frames", 0)),
+        frames=frames,
         source=str(data.get("source", "")),
     )

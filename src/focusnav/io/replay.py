@@ -286,6 +286,7 @@ def _replay(
                 step(t_ns, last[1] + (t_ns - last[0]), None, None, None)
 
         bar = tqdm(desc="replay", unit="stack", disable=None if progress else True, leave=False)
+        interrupted = False
         try:
             for item in source.items():
                 stamp_ns = int(np.asarray(item.stamps_ns).max())
@@ -307,9 +308,15 @@ def _replay(
                 bar.update(1)
             if source.latest_ns is not None:
                 fill(source.latest_ns, end=True)  # streams that stopped pairing before the end
+        except KeyboardInterrupt:
+            # Ctrl-C: the output bag closes (below), and the cycles replayed so far get their
+            # summary; then the interrupt goes on to the caller
+            interrupted = True
         finally:
             bar.close()
         summary.dropped = source.dropped
+    if interrupted and summary.stacks == 0:
+        raise KeyboardInterrupt
     if summary.stacks == 0:
         raise InputError(
             f"{bag}: no stack of {', '.join(topics)} paired within --slop {slop:g} s "
@@ -346,4 +353,6 @@ def _replay(
     Path(summary.json_path).write_text(
         json.dumps(summary.to_dict(), indent=1) + "\n", encoding="utf-8"
     )
+    if interrupted:
+        raise KeyboardInterrupt
     return summary
