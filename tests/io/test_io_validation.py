@@ -602,3 +602,21 @@ def test_an_interrupted_replay_keeps_its_summary(
     summary = _json.loads((tmp_path / "out" / "focusnav_summary.json").read_text())
     assert summary["stacks"] == 4
     assert (tmp_path / "out" / "metadata.yaml").is_file()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"focus": [float("nan")]}, "focus: expected finite numbers"),
+        ({"size": (640,)}, r"size: expected \(width, height\)"),
+        ({"size": "640x480"}, r"size: expected \(width, height\)"),
+        ({"max_failures": "x"}, "max_failures: expected an integer >= 1"),
+        ({"buffer_size": 0}, "buffer_size: expected an integer >= 1"),
+    ],
+)
+def test_camera_source_options_are_checked(tmp_path: Path, kwargs: dict, match: str) -> None:
+    from focusnav import InputError
+    from focusnav.io import CameraSource
+
+    with pytest.raises(InputError, match=match):
+        CameraSource([tmp_path / "none.avi"], **kwargs)

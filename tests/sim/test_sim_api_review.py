@@ -236,3 +236,10 @@ def test_a_misspelt_required_option_gets_its_suggestion(capsys: pytest.CaptureFi
     assert main(["render", "lecture-room", "--ot", "cams"]) == 2
     err = capsys.readouterr().err
     assert "required: --out (--ot: did you mean --out?)" in err
+
+
+def test_builder_vectors_are_sequences_not_mappings() -> None:
+    from focusnav.sim import WorldBuilder
+
+    with pytest.raises(ConfigError, match=r"expected \(x0, y0, x1, y1\) of finite numbers"):
+        WorldBuilder(bounds={0: 1, 1: 2, 2: 3, 3: 4})  # type: ignore[arg-type]

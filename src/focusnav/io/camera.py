@@ -178,6 +178,17 @@ class CameraSource(FrameSource):
             raise InputError(
                 f"focus: expected one value per device ({len(self.devices)}), got {len(focus)}"
             )
+        if focus is not None and not all(_finite_number(f) for f in focus):
+            raise InputError(f"focus: expected finite numbers (driver units), got {list(focus)!r}")
+        if size is not None and not (
+            isinstance(size, tuple | list)
+            and len(size) == 2
+            and all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in size)
+        ):
+            raise InputError(f"size: expected (width, height) in px, got {size!r}")
+        for name, value in (("buffer_size", buffer_size), ("max_failures", max_failures)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise InputError(f"{name}: expected an integer >= 1, got {value!r}")
         self.clock = clock
         self.stamps_on_clock = True
         self.max_failures = int(max_failures)
@@ -284,3 +295,11 @@ class CameraSource(FrameSource):
         for cap in self._caps:
             cap.release()
         self._caps = []
+
+
+def _finite_number(x: object) -> bool:
+    return (
+        isinstance(x, int | float | np.integer | np.floating)
+        and not isinstance(x, bool)
+        and math.isfinite(float(x))
+    )

@@ -958,8 +958,8 @@ class WorldBuilder:
 
 def _finite_seq(r: Any, n: int) -> tuple[float, ...]:
     """``r`` as ``n`` finite floats, or ValueError."""
-    if isinstance(r, str | bytes) or not isinstance(r, Sequence | Iterable):
-        raise ValueError
+    if isinstance(r, str | bytes | Mapping | set) or not isinstance(r, Sequence | Iterable):
+        raise ValueError  # a dict iterates its keys and a set has no order: neither is a vector
     vals = list(r)
     if len(vals) != n or any(
         isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(float(v))
