@@ -110,3 +110,15 @@ def test_render_writes_cameras_and_prints_labels(
     for i in range(3):
         with Image.open(tmp_path / f"camera_{i}.png") as im:
             assert im.size == (160, 120) and im.mode == "L"
+
+
+def test_bad_input_found_by_the_simulator_leaves_no_folder_or_bag(tmp_path: Path) -> None:
+    out, bag = tmp_path / "r" / "x", tmp_path / "b"
+    args = ["sim", "--duration", "1", "--fault", "blak:camera=1"]
+    assert main([*args, "--out", str(out), "--bag", str(bag)]) == 2
+    assert not (tmp_path / "r").exists() and not bag.exists()
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    (kept / "notes.txt").write_text("mine")
+    assert main([*args, "--out", str(kept)]) == 2
+    assert (kept / "notes.txt").read_text() == "mine"  # a folder the user had stays

@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import signal
 import sys
 from pathlib import Path
 from typing import Any
 
-from focusnav._util import ConfigError
+from focusnav._util import ConfigError, FocusnavError
 
 HELP = "run a simulated scenario in closed loop at 4 Hz and write its report (the main job)"
 
@@ -152,6 +153,7 @@ def run(args: argparse.Namespace) -> int:
             )
         kw["goal"] = (gx, gy)
     # a folder that cannot take the report fails now, not after the run
+    made = [d for d in (out, *out.parents) if not d.exists()]  # what this run creates
     prepare_out_dir(out, REPORT_FILES, label="--out" if args.out else "report folder")
     recorder = None
     if args.bag:
@@ -170,6 +172,20 @@ def run(args: argparse.Namespace) -> int:
             sensor=args.sensor,
             **kw,
         )
+    except FocusnavError:
+        # bad input found by the simulator before its first cycle: leave nothing behind that
+        # this run made (the empty report folder, an empty bag)
+        if recorder is not None:
+            recorder.close()
+            if recorder.cycles == 0:
+                shutil.rmtree(args.bag, ignore_errors=True)
+            recorder = None
+        for d in made:  # deepest first; only empty folders
+            try:
+                d.rmdir()
+            except OSError:
+                break
+        raise
     finally:
         signal.signal(signal.SIGTERM, previous)
         if recorder is not None:

@@ -241,8 +241,8 @@ def _refuse_in_spawned_worker() -> None:
     Dask starts its workers with multiprocessing's *spawn*, which first imports the
     parent's ``__main__`` script. A script that calls :func:`run_sweep` at module level
     would, in each worker, run the sweep again (its store checks included) and then fail
-    deep in multiprocessing. Exit that worker with one line instead; the parent then
-    reports the same hint (:func:`cluster`).
+    deep in multiprocessing. Exit that worker quietly instead; the parent then reports the
+    cause once, with the hint (:func:`cluster`).
     """
     if getattr(multiprocessing.current_process(), "_inheriting", False):
         raise SystemExit(1)  # quietly: the parent reports it once, with the hint
