@@ -296,3 +296,48 @@ def test_sigterm_ends_a_live_run_with_its_bag_finished(
     assert "/cmd_vel" in topics
     msgs = read_mcap(bag)
     assert len([m for m in msgs if m[0] == "/cmd_vel"]) >= 2
+
+
+def test_a_live_bag_keeps_each_cameras_capture_stamp(
+    tmp_path: Path, clips: list[Path], no_timing_faults: Path
+) -> None:
+    from focusnav.io import BagSink, CameraSource
+
+    pipe = make_pipeline(n_cameras=3, safety=no_timing_faults, sync_slop_s=30.0)
+    sink = BagSink(tmp_path / "bag")
+    try:
+        run_live(CameraSource(clips, slop=30.0), pipe, rate=40, sinks=[sink], max_steps=4)
+    finally:
+        sink.close()
+    assert sink.stamps_on_clock  # a camera stamps its grabs on the loop's clock
+    msgs = read_mcap(tmp_path / "bag")
+
+    def ns(m):  # type: ignore[no-untyped-def]
+        return m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+
+    cams = sorted({t for t, *_ in msgs if t.startswith("/focusnav/camera/")})
+    per_cam = [[ns(m) for t, _, _, m in msgs if t == c] for c in cams]
+    cmd = [ns(m) for t, _, _, m in msgs if t == "/cmd_vel_stamped"]
+    assert len(cams) == 3 and all(len(p) == len(per_cam[0]) >= 3 for p in per_cam)
+    stacks = list(zip(*per_cam, strict=True))
+    # grabbed one after another: the stamps of a stack differ, and none is after its cycle
+    assert any(len(set(s)) > 1 for s in stacks)
+    assert all(max(s) <= c for s, c in zip(stacks, cmd, strict=False))
+
+
+def test_a_bag_of_video_files_stamps_each_stack_with_its_cycle(
+    tmp_path: Path, clips: list[Path], no_self_test: Path
+) -> None:
+    from focusnav.io import BagSink
+
+    pipe = make_pipeline(n_cameras=3, safety=no_self_test)
+    sink = BagSink(tmp_path / "bag")
+    try:
+        run_live(VideoSource(clips), pipe, rate=40, sinks=[sink], max_steps=3)
+    finally:
+        sink.close()
+    assert not sink.stamps_on_clock  # file stamps are frame times, not the loop's clock
+    msgs = read_mcap(tmp_path / "bag")
+    cams = sorted({t for t, *_ in msgs if t.startswith("/focusnav/camera/")})
+    stamps = [[m.header.stamp.nanosec for t, _, _, m in msgs if t == c] for c in cams]
+    assert all(len(set(s)) == 1 for s in zip(*stamps, strict=True))

@@ -231,7 +231,16 @@ class UdpSink:
 
 
 class BagSink:
-    """Record every cycle into a :class:`~focusnav.io.bags.BagRecorder` (opened here)."""
+    """Record every cycle into a :class:`~focusnav.io.bags.BagRecorder` (opened here).
+
+    Each camera image is stamped with its own capture time when the source stamps its
+    frames on the loop's clock (live cameras: :func:`run_live` sets ``stamps_on_clock``), so
+    a replay of the bag sees the cameras' real spread; otherwise (files) with the cycle's
+    time. Float stacks are not recorded as images (``skipped_float_stacks`` counts them).
+    """
+
+    #: Whether ``stack.stamps`` are on the loop's clock (set by :func:`run_live`).
+    stamps_on_clock: bool = False
 
     def __init__(self, path: str | Path, *, images: bool = True, t0_ns: int | None = None) -> None:
         from focusnav.io.bags import BagRecorder
@@ -242,6 +251,7 @@ class BagSink:
         # the offset between the two is fixed once at the start.
         self.t0_ns = time.time_ns() if t0_ns is None else int(t0_ns)
         self._clock0: float | None = None
+        self.skipped_float_stacks = 0
 
     def _ns(self, t: float) -> int:
         if self._clock0 is None:
@@ -253,7 +263,13 @@ class BagSink:
         if stack is not None and self.images:
             images = stack.images
             if images.dtype in (np.uint8, np.uint16):
-                self.bag.write_images(ns, images)
+                stamps: int | list[int] = ns
+                if self.stamps_on_clock and stack.stamps is not None:
+                    # per camera, and never after the cycle that used them
+                    stamps = [min(self._ns(float(st)), ns) for st in stack.stamps]
+                self.bag.write_images(stamps, images, log_ns=ns)
+            else:
+                self.skipped_float_stacks += 1
         if result.depth is not None:
             self.bag.write_depth(ns, np.asarray(result.depth.labels))
         self.bag.write_cmd(ns, result.command.v, result.command.omega)
@@ -466,6 +482,9 @@ def run_live(
     timeout = float(getattr(cfg, "frame_timeout_s", math.inf))
     report = LiveReport()
     on_clock = _stamps_on_clock(source)
+    for sink in sinks:
+        if isinstance(sink, BagSink):
+            sink.stamps_on_clock = on_clock
     start = clock()
     deadline = start + period
     frames = iter(source)
