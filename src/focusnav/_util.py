@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import difflib
+import numbers
 import os
 import tempfile
 from collections.abc import Iterable, Sequence
@@ -18,6 +19,9 @@ __all__ = [
     "check_grid",
     "check_out_dir",
     "did_you_mean",
+    "is_real",
+    "looks_like_colour_frame",
+    "split_rgb_hint",
 ]
 
 
@@ -31,6 +35,31 @@ class InputError(FocusnavError, ValueError):
 
 class ConfigError(FocusnavError, ValueError):
     """Bad configuration (rig, robot, world, scenario, safety). The message names the key."""
+
+
+def is_real(x: object) -> bool:
+    """Whether ``x`` is a real number, Python or NumPy: not a bool (``float(True)`` is 1.0),
+    a string (``float("0.25")`` reads it), None or an array."""
+    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)
+
+
+#: What to do with an (H, W, channels) colour frame given where grey images belong.
+_SPLIT_HINT = "give one grey image per camera, or split a colour frame with focusnav.split_rgb"
+
+
+def split_rgb_hint(shape: tuple[int, ...]) -> str:
+    """The advice for a colour frame of ``shape`` given as grey images."""
+    if shape[-1] == 4:  # split_rgb takes three channels
+        return _SPLIT_HINT + " (drop the alpha channel first: frame[..., :3])"
+    return _SPLIT_HINT
+
+
+def looks_like_colour_frame(shape: tuple[int, ...]) -> bool:
+    """Whether an (n, H, W) array is surely one (H, W, channels) colour frame: 3 or 4
+    "pixels" wide, and 16 or more "images" of 16 or more rows (tiny stacks of tiny images
+    stay stacks: a test may well label 4 images of 3 x 3 px). Shared by perception and the
+    safety monitor's frame checks."""
+    return len(shape) == 3 and shape[-1] in (3, 4) and shape[0] >= 16 and shape[1] >= 16
 
 
 def check_grid(grid: Any, what: str) -> tuple[int, int]:

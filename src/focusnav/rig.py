@@ -10,7 +10,6 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
@@ -19,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import special
 
-from focusnav._util import ConfigError, did_you_mean
+from focusnav._util import ConfigError, did_you_mean, is_real
 
 __all__ = ["FloorPrediction", "Rig", "blur_diameter_m"]
 
@@ -79,7 +78,7 @@ def blur_diameter_m(
 
 
 def _lens_number(name: str, value: Any) -> float:
-    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+    if not is_real(value):
         raise ConfigError(f"{name}: expected a positive number, got {value!r}")
     v = float(value)
     if not (math.isfinite(v) and v > 0):
@@ -182,7 +181,7 @@ class FloorPrediction:
 
 def _number(name: str, value: Any, expected: str = "a number") -> float:
     """``value`` as a float if it is a real number (not a bool, a string or None)."""
-    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+    if not is_real(value):
         raise ConfigError(f"Rig.{name}: expected {expected}, got {value!r}")
     return float(value)
 
@@ -584,7 +583,7 @@ class Rig:
             want = tuple(int(x) for x in pattern)
         if len(want) != rows or any(not 0 <= x < self.n_cameras for x in want):
             raise bad_pattern
-        if isinstance(min_margin, bool | np.bool_) or not isinstance(min_margin, numbers.Real):
+        if not is_real(min_margin):
             raise ConfigError(f"min_margin: expected a ratio >= 1, got {min_margin!r}")
         mm = float(min_margin)
         if not (math.isfinite(mm) and mm >= 1.0):

@@ -17,7 +17,6 @@ Examples
 
 from __future__ import annotations
 
-import numbers
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -26,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from focusnav._util import ConfigError, FocusnavError, check_grid
+from focusnav._util import ConfigError, FocusnavError, check_grid, is_real
 from focusnav.control._command import Command
 from focusnav.rig import Rig
 from focusnav.safety._config import SafetyConfig
@@ -239,6 +238,5 @@ class Pipeline:
             events = (self._broken,) if first else ()
         if self._broken is not None and state != "fault":
             command, state = Command(0.0, 0.0, "fault:monitor_error"), "fault"
-        real = isinstance(t, numbers.Real) and not isinstance(t, bool | np.bool_)
-        tf = float(t) if real else float("nan")
+        tf = float(t) if is_real(t) else float("nan")
         return StepResult(tf, depth, raw, command, state, events, time.perf_counter() - t0)

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
+
+from focusnav._util import is_real
 
 __all__ = ["Command"]
 
@@ -39,7 +40,7 @@ class Command:
     def __post_init__(self) -> None:
         for name in ("v", "omega"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            if not is_real(value):
                 raise TypeError(f"Command.{name}: expected a float, got {value!r}")
             if not math.isfinite(value):
                 raise ValueError(f"Command.{name}: expected a finite number, got {value!r}")

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import math
-import numbers
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from focusnav._util import ConfigError, InputError, check_grid, did_you_mean
+from focusnav._util import ConfigError, InputError, check_grid, did_you_mean, is_real
 from focusnav.control._command import Command
 
 __all__ = [
@@ -189,10 +188,9 @@ class PaperController:
         dropoff_far_cells: int | None = None,
         grid: tuple[int, int] | None = None,
     ) -> None:
-        given: Any = period_s  # typed float, but a caller may pass anything
-        if isinstance(given, bool | np.bool_) or not isinstance(given, numbers.Real):
+        if not is_real(period_s):
             raise ConfigError(f"PaperController period_s: expected seconds, got {period_s!r}")
-        period = float(given)
+        period = float(period_s)
         if not math.isfinite(period) or period <= 0:
             raise ConfigError(
                 f"PaperController period_s: expected a positive finite period, got {period_s!r}"
@@ -230,14 +228,14 @@ class PaperController:
             if not isinstance(spec, str) and spec.shape not in (g[1:], tuple(g)):
                 raise ConfigError(
                     f"PaperController corridor: a mask of shape {spec.shape} does not fit "
-                    f"grid {tuple(int(x) for x in g)}; expected shape ({g[1]},) or "
+                    f"grid {g}; expected shape ({g[1]},) or "
                     f"({g[0]}, {g[1]})"
                 )
-            bottom = min(2, int(g[0])) * int(g[1])  # the dropoff test's cells
+            bottom = min(2, g[0]) * g[1]  # the dropoff test's cells
             if self._dropoff_far is not None and self._dropoff_far >= bottom:
                 raise ConfigError(
                     f"PaperController dropoff_far_cells: {self._dropoff_far} of the {bottom} "
-                    f"bottom-row cells of grid {tuple(int(x) for x in g)}: a dropoff needs more "
+                    f"bottom-row cells of grid {g}: a dropoff needs more "
                     "far cells than that, so the robot could never stop at one"
                 )
         self.reset()

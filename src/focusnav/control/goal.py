@@ -29,14 +29,13 @@ Reasons on the returned :class:`Command`: those of the paper's controller, plus
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from focusnav._util import ConfigError, InputError
+from focusnav._util import ConfigError, InputError, is_real
 from focusnav.control._command import Command
 from focusnav.control.sonar import LabelController
 
@@ -112,7 +111,7 @@ class GoalSeekingController:
             isinstance(goal, str | bytes)
             or not isinstance(goal, Sequence | np.ndarray)
             or len(goal) != 2
-            or not all(_real(v) for v in goal)
+            or not all(is_real(v) for v in goal)
         ):
             raise ConfigError(f"goal: expected (x, y) in metres, got {goal!r}")
         gx, gy = (float(v) for v in goal)
@@ -127,20 +126,20 @@ class GoalSeekingController:
             ("stall_window_s", stall_window_s),
             ("stall_progress_m", stall_progress_m),
         ):
-            if not (_real(value) and math.isfinite(value) and value > 0):
+            if not (is_real(value) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name}: expected a positive number, got {value!r}")
         for name, value in (
             ("clear_turn_s", clear_turn_s),
             ("commit_s", commit_s),
             ("escape_go_s", escape_go_s),
         ):
-            if not (_real(value) and math.isfinite(value) and value >= 0):
+            if not (is_real(value) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name}: expected a number >= 0, got {value!r}")
         if (
             isinstance(escape_turn_s, str | bytes)
             or not isinstance(escape_turn_s, Sequence | np.ndarray)
             or len(escape_turn_s) != 2
-            or not all(_real(v) for v in escape_turn_s)
+            or not all(is_real(v) for v in escape_turn_s)
         ):
             raise ConfigError(
                 f"escape_turn_s: expected (min, max) seconds with 0 < min <= max, got "
@@ -262,8 +261,3 @@ class _Bound:
 
     def step(self, labels: NDArray[np.int8]) -> Command:
         return self.goal_controller.step(labels, self._pose())
-
-
-def _real(x: object) -> bool:
-    """A real number (Python or NumPy), not a bool or a string."""
-    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)

@@ -18,7 +18,6 @@ grid cell (row 0 = top of the image, column 0 = left): the pixel is the
 from __future__ import annotations
 
 import math
-import numbers
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -29,7 +28,7 @@ from typing import Any, Literal, Self
 
 import numpy as np
 
-from focusnav._util import ConfigError, InputError, did_you_mean
+from focusnav._util import ConfigError, InputError, did_you_mean, is_real
 from focusnav.io.stack import FrameSource, Stack, StampPairer, bgr_to_grey
 
 __all__ = [
@@ -705,7 +704,7 @@ class BagRecorder:
             Yaw rate, counter-clockwise positive (``angular.z``).
         """
         for name, value in (("v", v), ("omega", omega)):
-            if not (_real(value) and math.isfinite(value)):
+            if not (is_real(value) and math.isfinite(value)):
                 raise InputError(f"{name}: expected a finite command, got {value!r}")
         stamp_ns = _check_ns(stamp_ns, "stamp_ns")  # before either topic is written
         log_ns = stamp_ns if log_ns is None else _check_ns(log_ns, "log_ns")
@@ -714,17 +713,15 @@ class BagRecorder:
         twist = ts.types["geometry_msgs/msg/Twist"](
             linear=vec(x=float(v), y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=float(omega))
         )
-        log = stamp_ns if log_ns is None else log_ns
-        self._write("/cmd_vel", "geometry_msgs/msg/Twist", twist, log)
+        self._write("/cmd_vel", "geometry_msgs/msg/Twist", twist, log_ns)
         stamped = ts.types["geometry_msgs/msg/TwistStamped"](
             header=self._header(stamp_ns, "base_link"), twist=twist
         )
-        self._write("/cmd_vel_stamped", "geometry_msgs/msg/TwistStamped", stamped, log)
+        self._write("/cmd_vel_stamped", "geometry_msgs/msg/TwistStamped", stamped, log_ns)
 
     def write_status(self, stamp_ns: int, text: str, *, log_ns: int | None = None) -> None:
         """Write a status line (JSON text) on ``/focusnav/status`` (std_msgs/msg/String)."""
-        stamp_ns = _check_ns(stamp_ns, "stamp_ns")
-        log_ns = stamp_ns if log_ns is None else _check_ns(log_ns, "log_ns")
+        stamp_ns = _check_ns(stamp_ns, "stamp_ns")  # its only use is the log time's default
         msg = _typestore().types["std_msgs/msg/String"](data=str(text))
         self._write(
             "/focusnav/status", "std_msgs/msg/String", msg, stamp_ns if log_ns is None else log_ns
@@ -755,7 +752,7 @@ class BagRecorder:
             Yaw rate.
         """
         for name, value in (("x", x), ("y", y), ("yaw", yaw), ("v", v), ("omega", omega)):
-            if not (_real(value) and math.isfinite(value)):
+            if not (is_real(value) and math.isfinite(value)):
                 raise InputError(f"{name}: expected a finite value, got {value!r}")
         stamp_ns = _check_ns(stamp_ns, "stamp_ns")
         log_ns = stamp_ns if log_ns is None else _check_ns(log_ns, "log_ns")
@@ -782,8 +779,7 @@ class BagRecorder:
             pose=pose,
             twist=twist,
         )
-        log = stamp_ns if log_ns is None else log_ns
-        self._write("/odom", "nav_msgs/msg/Odometry", odom, log)
+        self._write("/odom", "nav_msgs/msg/Odometry", odom, log_ns)
         tf = t["geometry_msgs/msg/TransformStamped"](
             header=self._header(stamp_ns, "odom"),
             child_frame_id="base_link",
@@ -792,7 +788,7 @@ class BagRecorder:
             ),
         )
         self._write(
-            "/tf", "tf2_msgs/msg/TFMessage", t["tf2_msgs/msg/TFMessage"](transforms=[tf]), log
+            "/tf", "tf2_msgs/msg/TFMessage", t["tf2_msgs/msg/TFMessage"](transforms=[tf]), log_ns
         )
 
 
@@ -899,8 +895,3 @@ class SimBagRecorder:
         tb: TracebackType | None,
     ) -> None:
         self.close()
-
-
-def _real(x: object) -> bool:
-    """A real number (Python or NumPy), not a bool or a string."""
-    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)

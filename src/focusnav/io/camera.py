@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from focusnav._util import InputError
+from focusnav._util import InputError, is_real
 from focusnav.io.stack import (
     FrameSource,
     Layout,
@@ -92,8 +92,6 @@ def _missing_file(device: Device) -> bool:
     """A device named like a video file that does not exist (not a camera, URL or pipeline)."""
     if not isinstance(device, str) or "://" in device or "!" in device:
         return False
-    from pathlib import Path
-
     p = Path(device)
     return p.suffix.lower() in _VIDEO_SUFFIXES and not p.exists()
 
@@ -178,7 +176,7 @@ class CameraSource(FrameSource):
             raise InputError(
                 f"focus: expected one value per device ({len(self.devices)}), got {len(focus)}"
             )
-        if focus is not None and not all(_finite_number(f) for f in focus):
+        if focus is not None and not all(is_real(f) and math.isfinite(f) for f in focus):
             raise InputError(f"focus: expected finite numbers (driver units), got {list(focus)!r}")
         if size is not None and not (
             isinstance(size, tuple | list)
@@ -295,11 +293,3 @@ class CameraSource(FrameSource):
         for cap in self._caps:
             cap.release()
         self._caps = []
-
-
-def _finite_number(x: object) -> bool:
-    return (
-        isinstance(x, int | float | np.integer | np.floating)
-        and not isinstance(x, bool)
-        and math.isfinite(float(x))
-    )

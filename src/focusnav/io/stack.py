@@ -152,6 +152,10 @@ def check_layout(layout: str) -> Layout:
     return layout  # type: ignore[return-value]
 
 
+#: The pixel types OpenCV's colour conversion takes.
+_CV_COLOUR_DTYPES = (np.dtype(np.uint8), np.dtype(np.uint16), np.dtype(np.float32))
+
+
 def bgr_to_grey(frame: np.ndarray, *, what: str = "frame") -> np.ndarray:
     """A frame as one grey plane: (H, W) stays, (H, W, 3|4) BGR(A) goes through luma.
 
@@ -170,16 +174,7 @@ def bgr_to_grey(frame: np.ndarray, *, what: str = "frame") -> np.ndarray:
 
     if not isinstance(frame, np.ndarray):
         raise InputError(f"{what}: expected an ndarray of pixels, got {type(frame).__name__}")
-    if (
-        frame.ndim == 3
-        and frame.shape[2] in (3, 4)
-        and frame.dtype
-        not in (
-            np.uint8,
-            np.uint16,
-            np.float32,
-        )
-    ):  # what OpenCV's colour conversion takes
+    if frame.ndim == 3 and frame.shape[2] in (3, 4) and frame.dtype not in _CV_COLOUR_DTYPES:
         raise InputError(
             f"{what}: expected uint8, uint16 or float32 colour pixels, got {frame.dtype.name}"
         )

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import importlib
 import math
-import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -13,7 +12,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from focusnav._util import ConfigError, FocusnavError, InputError, did_you_mean
+from focusnav._util import (
+    ConfigError,
+    FocusnavError,
+    InputError,
+    did_you_mean,
+    is_real,
+    looks_like_colour_frame,
+    split_rgb_hint,
+)
 from focusnav.perception import _measures
 from focusnav.perception._measures import MEASURES
 
@@ -152,7 +159,7 @@ def _check_options(options: dict[str, Any]) -> dict[str, Any]:
         if value is None and key in ("saturation_level", "dark_level"):
             continue
         # a number: not a bool, nor text that float() would read
-        if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        if not is_real(value):
             raise ConfigError(f"{key}: expected a number, got {value!r}")
         v = float(value)
         if not math.isfinite(v):
@@ -212,41 +219,24 @@ def _is_normalisation(obj: Any) -> bool:
     return isinstance(obj, GainNormalisation)
 
 
-#: What to do with an (H, W, channels) colour frame given where grey images belong.
-_SPLIT_HINT = "give one grey image per camera, or split a colour frame with focusnav.split_rgb"
-
-
-def _split_hint(shape: tuple[int, ...]) -> str:
-    if shape[-1] == 4:  # split_rgb takes three channels
-        return _SPLIT_HINT + " (drop the alpha channel first: frame[..., :3])"
-    return _SPLIT_HINT
-
-
 def _is_colour(shape: tuple[int, ...]) -> bool:
     return len(shape) == 3 and shape[-1] in (3, 4)
-
-
-def _looks_colour(shape: tuple[int, ...]) -> bool:
-    """An (n, H, W) array that is surely one (H, W, channels) colour frame: 3 or 4 "pixels"
-    wide, and 16 or more "images" of 16 or more rows (tiny stacks of tiny images stay
-    stacks: a test may well label 4 images of 3 x 3 px)."""
-    return _is_colour(shape) and shape[0] >= 16 and shape[1] >= 16
 
 
 def _too_many(shape: tuple[int, ...]) -> InputError:
     hint = ""
     if _is_colour(shape):
         hint = f"; an array of shape {shape} looks like one colour frame (H, W, channels): "
-        hint += _split_hint(shape)
+        hint += split_rgb_hint(shape)
     return InputError(f"images: at most 127 images fit an int8 label, got {shape[0]}{hint}")
 
 
 def _check_stack_array_kind(shape: tuple[int, ...]) -> None:
     """Refuse an array that is one colour frame given as a stack."""
-    if _looks_colour(shape):
+    if looks_like_colour_frame(shape):
         raise InputError(
             f"images: an array of shape {shape} is one colour frame (H, W, channels), not a "
-            f"stack of {shape[0]} images {shape[2]} px wide: {_split_hint(shape)}"
+            f"stack of {shape[0]} images {shape[2]} px wide: {split_rgb_hint(shape)}"
         )
 
 
@@ -296,7 +286,7 @@ def check_images(images: Any) -> list[NDArray[Any]]:
                     f"{type(im).__name__}"
                 ) from None
             if a.ndim != 2:
-                hint = f" (an (H, W, channels) colour frame: {_split_hint(a.shape)})"
+                hint = f" (an (H, W, channels) colour frame: {split_rgb_hint(a.shape)})"
                 raise InputError(
                     f"images[{i}]: expected a 2-D image, got shape {a.shape}"
                     + (hint if _is_colour(a.shape) else "")

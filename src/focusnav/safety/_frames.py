@@ -8,6 +8,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from focusnav._util import looks_like_colour_frame, split_rgb_hint
+
 __all__ = ["ACCEPTED_DTYPES", "StackProblem", "as_stack", "exposure", "full_scale_of"]
 
 ACCEPTED_DTYPES = (
@@ -100,10 +102,10 @@ def as_stack(
     n, h, w = arr.shape
     if n != n_cameras:
         hint = ""
-        if w in (3, 4) and n >= 16 and h >= 16:
+        if looks_like_colour_frame(arr.shape):
             hint = (
-                f"; an array of shape {arr.shape} is one colour frame (H, W, channels): split "
-                "it with focusnav.split_rgb"
+                f"; an array of shape {arr.shape} is one colour frame (H, W, channels): "
+                f"{split_rgb_hint(arr.shape)}"
             )
         raise StackProblem(
             "bad_input",

@@ -23,7 +23,6 @@ latch.
 from __future__ import annotations
 
 import math
-import numbers
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -32,7 +31,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from focusnav._util import ConfigError, check_grid
+from focusnav._util import ConfigError, check_grid, is_real
 from focusnav.control._command import Command
 from focusnav.safety._config import SafetyConfig
 from focusnav.safety._floor import expected_floor_labels
@@ -117,10 +116,9 @@ class Decision:
 
 
 def _is_number(x: Any) -> bool:
-    """A real number (Python or NumPy, 0-d array included), not a bool or a string."""
-    if isinstance(x, np.ndarray) and x.ndim == 0:
-        x = x[()]
-    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)
+    """:func:`~focusnav._util.is_real`, a 0-d array (what a NumPy controller may return)
+    included."""
+    return is_real(x[()] if isinstance(x, np.ndarray) and x.ndim == 0 else x)
 
 
 def clamp_command(
@@ -325,7 +323,7 @@ class SafetyMonitor:
 
     def _clock(self, t: float) -> bool:
         # a number, not text or a bool that float() would take
-        tf = float(t) if isinstance(t, numbers.Real) and not isinstance(t, bool) else math.nan
+        tf = float(t) if is_real(t) else math.nan
         if not math.isfinite(tf) or (self._last_t is not None and tf < self._last_t):
             self._latch(
                 self._last_t or 0.0,

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import csv
 import math
-import numbers
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -45,7 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from focusnav._util import ConfigError, InputError
+from focusnav._util import ConfigError, InputError, is_real
 from focusnav.control._command import Command
 from focusnav.rig import Rig
 from focusnav.sim.primitives import Material
@@ -115,7 +114,7 @@ def time_limit_s(max_speed_m_s: float) -> float:
     >>> round(time_limit_s(0.3048), 1)
     656.2
     """
-    if not (_real(max_speed_m_s) and math.isfinite(max_speed_m_s) and max_speed_m_s > 0):
+    if not (is_real(max_speed_m_s) and math.isfinite(max_speed_m_s) and max_speed_m_s > 0):
         raise ConfigError(f"max_speed_m_s: expected a positive speed, got {max_speed_m_s!r}")
     return BARN_TIME_LIMIT_S * BARN_SPEED_M_S / max_speed_m_s
 
@@ -130,11 +129,11 @@ def challenge_score(success: bool, actual_time_s: float, optimal_time_s: float) 
     """
     if not isinstance(success, bool | np.bool_):  # "no" is truthy: not a success
         raise InputError(f"success: expected True or False, got {success!r}")
-    if not (_real(optimal_time_s) and math.isfinite(optimal_time_s) and optimal_time_s > 0):
+    if not (is_real(optimal_time_s) and math.isfinite(optimal_time_s) and optimal_time_s > 0):
         raise InputError(f"optimal_time_s: expected a positive time, got {optimal_time_s!r}")
     if not success:
         return 0.0
-    if not (_real(actual_time_s) and math.isfinite(actual_time_s) and actual_time_s >= 0):
+    if not (is_real(actual_time_s) and math.isfinite(actual_time_s) and actual_time_s >= 0):
         raise InputError(f"actual_time_s: expected a time >= 0, got {actual_time_s!r}")
     at = min(max(actual_time_s, 2.0 * optimal_time_s), 8.0 * optimal_time_s)
     return float(optimal_time_s / at)
@@ -400,7 +399,7 @@ def run_world(
         raise ConfigError(f"rig: expected a focusnav.Rig, got {rig!r}")
     if not isinstance(robot, Nomad150):
         raise ConfigError(f"robot: expected a focusnav.sim.Nomad150, got {robot!r}")
-    if time_limit is not None and not (_real(time_limit) and math.isfinite(time_limit)):
+    if time_limit is not None and not (is_real(time_limit) and math.isfinite(time_limit)):
         raise ConfigError(f"time_limit: expected a positive number of seconds, got {time_limit!r}")
     limit = time_limit_s(robot.max_speed_m_s) if time_limit is None else float(time_limit)
     if not limit > 0:
@@ -577,8 +576,3 @@ def run_barn(
     out = summary(rows)
     out.update({"sensor": sensor, "seed": int(seed), "worlds": rows})
     return out
-
-
-def _real(x: object) -> bool:
-    """A real number (Python or NumPy), not a bool or a string."""
-    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)

@@ -12,7 +12,6 @@ a static scene still gives frames that differ (a frozen-frame detector relies on
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
@@ -20,13 +19,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from focusnav._util import ConfigError, did_you_mean
+from focusnav._util import ConfigError, did_you_mean, is_real
 
 __all__ = ["SensorModel"]
 
 
 def _check(name: str, value: Any, *, lo: float, lo_inclusive: bool = True) -> float:
-    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+    if not is_real(value):
         raise ConfigError(f"SensorModel.{name}: expected a number, got {value!r}")
     v = float(value)
     ok = math.isfinite(v) and (v >= lo if lo_inclusive else v > lo)

@@ -30,7 +30,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from focusnav._util import ConfigError, did_you_mean
+from focusnav._util import ConfigError, did_you_mean, is_real
 from focusnav.sim.primitives import Box, Cylinder, Kind, Material, Primitive, Scene
 from focusnav.sim.textures import texture_names
 
@@ -68,11 +68,7 @@ MAX_RING_CHILDREN = 200
 
 def _num(value: Any, what: str, *, positive: bool = False, nonneg: bool = False) -> float:
     """``value`` as a finite float (not a bool or a string); the same messages as a file's."""
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, numbers.Real)
-        or not math.isfinite(float(value))
-    ):
+    if not (is_real(value) and math.isfinite(float(value))):
         raise ConfigError(f"{what}: expected a finite number, got {value!r}")
     v = float(value)
     if positive and v <= 0:
@@ -961,10 +957,7 @@ def _finite_seq(r: Any, n: int) -> tuple[float, ...]:
     if isinstance(r, str | bytes | Mapping | set) or not isinstance(r, Sequence | Iterable):
         raise ValueError  # a dict iterates its keys and a set has no order: neither is a vector
     vals = list(r)
-    if len(vals) != n or any(
-        isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(float(v))
-        for v in vals
-    ):
+    if len(vals) != n or any(not (is_real(v) and math.isfinite(float(v))) for v in vals):
         raise ValueError
     return tuple(float(v) for v in vals)
 

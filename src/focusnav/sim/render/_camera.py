@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from focusnav._util import ConfigError
+from focusnav._util import ConfigError, is_real
 from focusnav.rig import Rig
 from focusnav.sim.primitives import Box, Cylinder, Material, Scene
 from focusnav.sim.textures import texture_index
@@ -141,10 +140,6 @@ class PackedScene:
         return int(self.boxes.shape[0] + self.cyls.shape[0])
 
 
-def _real(x: object) -> bool:
-    return isinstance(x, numbers.Real) and not isinstance(x, bool)
-
-
 def pack_scene(scene: Scene) -> PackedScene:
     """Flatten a scene for the ray casters, validating it once."""
     if not isinstance(scene, Scene):
@@ -153,10 +148,10 @@ def pack_scene(scene: Scene) -> PackedScene:
         )
     for name in ("illuminance", "sky"):
         v = getattr(scene, name)
-        if not (_real(v) and math.isfinite(v) and v >= 0):
+        if not (is_real(v) and math.isfinite(v) and v >= 0):
             raise ConfigError(f"scene.{name}: expected a finite number >= 0, got {v!r}")
     boxes, cyls, btex, ctex, bmat, cmat = [], [], [], [], [], []
-    names: list[list[str]] = [[], []]  # boxes', cylinders' names for the finiteness check
+    where: list[list[int]] = [[], []]  # the scene index of each box, each cylinder
     for i, p in enumerate(scene.primitives):
         if not isinstance(p, Box | Cylinder):
             raise ConfigError(
@@ -174,7 +169,7 @@ def pack_scene(scene: Scene) -> PackedScene:
                 f"scene.primitives[{i}] ({p.name or type(p).__name__}): material needs "
                 f"0 < albedo <= 1, contrast >= 0, scale > 0; got {m!r}"
             )
-        if not (_real(p.light) and math.isfinite(p.light) and p.light >= 0):
+        if not (is_real(p.light) and math.isfinite(p.light) and p.light >= 0):
             raise ConfigError(
                 f"scene.primitives[{i}] ({p.name or type(p).__name__}): light: expected a "
                 f"finite number >= 0, got {p.light!r}"
@@ -191,7 +186,7 @@ def pack_scene(scene: Scene) -> PackedScene:
             )
             btex.append(tex)
             bmat.append(mat)
-            names[0].append(f"scene.primitives[{i}] ({p.name or 'Box'})")
+            where[0].append(i)
         else:
             if not (p.radius > 0 and p.z1 > p.z0):
                 raise ConfigError(
@@ -201,7 +196,7 @@ def pack_scene(scene: Scene) -> PackedScene:
             cyls.append([p.x, p.y, p.radius, p.z0, p.z1])
             ctex.append(tex)
             cmat.append(mat)
-            names[1].append(f"scene.primitives[{i}] ({p.name or 'Cylinder'})")
+            where[1].append(i)
     packed = PackedScene(
         boxes=np.array(boxes, dtype=np.float64).reshape(-1, 8),
         cyls=np.array(cyls, dtype=np.float64).reshape(-1, 5),
@@ -211,13 +206,18 @@ def pack_scene(scene: Scene) -> PackedScene:
     )
     # a NaN passes every comparison above as False only where the test is written "not
     # (ok)"; a position or yaw is not compared at all: check every number once, at the end
-    for arr, what in (
-        (packed.boxes, names[0]),
-        (packed.cyls, names[1]),
-        (packed.prim_mat, names[0] + names[1]),  # albedo, contrast, scale, light
+    # (this runs for every frame: the names are made only for the message)
+    for arr, index in (
+        (packed.boxes, where[0]),
+        (packed.cyls, where[1]),
+        (packed.prim_mat, where[0] + where[1]),  # albedo, contrast, scale, light
     ):
         bad = ~np.isfinite(arr).all(axis=1)
         if bad.any():
             k = int(np.flatnonzero(bad)[0])
-            raise ConfigError(f"{what[k]}: expected finite numbers, got {arr[k].tolist()}")
+            p = scene.primitives[index[k]]
+            raise ConfigError(
+                f"scene.primitives[{index[k]}] ({p.name or type(p).__name__}): expected finite "
+                f"numbers, got {arr[k].tolist()}"
+            )
     return packed

@@ -553,12 +553,7 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario
         robot = Nomad150(**sections["robot"])
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{pre}{exc}") from None
-    from focusnav.sim.sensor import SensorModel
-
-    try:
-        SensorModel(**sections["sensor"])
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{pre}sensor: {exc}") from None
+    _check_sensor(sections["sensor"], pre)
     if "world" not in data:
         raise ConfigError(f"{pre}world: missing (a [world] table is required)")
     world = world_from_dict(data["world"], source=source, path="world")
@@ -625,17 +620,9 @@ def _safety_and_faults(
 ) -> tuple[dict[str, Any], tuple[Any, ...]]:
     """The ``[safety]`` table (validated as a SafetyConfig, on the rig's grid) and the
     ``[[faults]]`` list."""
-    from focusnav.safety import SafetyConfig
     from focusnav.sim.faults import parse_faults
 
-    safety = data.get("safety", {})
-    if not isinstance(safety, Mapping):
-        raise ConfigError(f"{pre}safety: expected a table, got {safety!r}")
-    cfg = SafetyConfig.from_dict(safety, source=f"{pre}safety")
-    try:
-        cfg.check_grid(rig.grid)
-    except ConfigError as exc:
-        raise ConfigError(f"{pre}{exc}") from None
+    safety = _check_safety(data.get("safety", {}), rig, pre)
     faults = data.get("faults", [])
     if not isinstance(faults, list):
         raise ConfigError(f"{pre}faults: expected a list of [[faults]] tables, got {faults!r}")
@@ -643,7 +630,33 @@ def _safety_and_faults(
         specs = tuple(parse_faults(faults))
     except ConfigError as exc:
         raise ConfigError(f"{pre}{exc}") from None
-    return dict(safety), specs
+    return safety, specs
+
+
+def _check_sensor(sensor: Any, pre: str) -> None:
+    """The ``[sensor]`` table, checked by building the sensor model it describes."""
+    from focusnav.sim.sensor import SensorModel
+
+    if not isinstance(sensor, Mapping):
+        raise ConfigError(f"{pre}sensor: expected a table, got {sensor!r}")
+    try:
+        SensorModel(**sensor)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{pre}sensor: {exc}") from None
+
+
+def _check_safety(safety: Any, rig: Rig, pre: str) -> dict[str, Any]:
+    """The ``[safety]`` table, checked as a SafetyConfig on the rig's grid."""
+    from focusnav.safety import SafetyConfig
+
+    if not isinstance(safety, Mapping):
+        raise ConfigError(f"{pre}safety: expected a table, got {safety!r}")
+    cfg = SafetyConfig.from_dict(safety, source=f"{pre}safety")
+    try:
+        cfg.check_grid(rig.grid)
+    except ConfigError as exc:
+        raise ConfigError(f"{pre}{exc}") from None
+    return dict(safety)
 
 
 def check_scenario(scenario: Any) -> None:
@@ -667,23 +680,8 @@ def check_scenario(scenario: Any) -> None:
         if not isinstance(value, kind):
             raise ConfigError(f"{pre}{name}: expected a {kind.__name__}, got {value!r}")
     check_duration(scenario.duration_s, f"{pre}duration_s")
-    from focusnav.safety import SafetyConfig
-    from focusnav.sim.sensor import SensorModel
-
-    for name in ("sensor", "safety", "controller"):
-        if not isinstance(getattr(scenario, name), Mapping):
-            raise ConfigError(
-                f"{pre}{name}: expected a dict of settings, got {getattr(scenario, name)!r}"
-            )
-    try:
-        SensorModel(**scenario.sensor)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{pre}sensor: {exc}") from None
-    try:
-        SafetyConfig.from_dict(scenario.safety, source=f"{pre}safety").check_grid(scenario.rig.grid)
-    except ConfigError as exc:
-        msg = str(exc)
-        raise ConfigError(msg if msg.startswith(pre) else f"{pre}{msg}") from None
+    _check_sensor(scenario.sensor, pre)
+    _check_safety(scenario.safety, scenario.rig, pre)
     _controller_options({"controller": scenario.controller}, scenario.rig, scenario.robot, pre)
     _check_rig_for_loop(scenario.rig, pre)
     check_start(scenario.world, scenario.robot, source=f"scenario {scenario.name!r}")
