@@ -341,3 +341,32 @@ def test_a_bag_of_video_files_stamps_each_stack_with_its_cycle(
     cams = sorted({t for t, *_ in msgs if t.startswith("/focusnav/camera/")})
     stamps = [[m.header.stamp.nanosec for t, _, _, m in msgs if t == c] for c in cams]
     assert all(len(set(s)) == 1 for s in zip(*stamps, strict=True))
+
+
+def test_a_bag_of_float_images_warns_once_and_keeps_the_rest(
+    tmp_path: Path, no_self_test: Path
+) -> None:
+    from focusnav.io import BagSink
+    from focusnav.io.stack import FrameSource, Stack
+
+    frames = [s.astype(np.float32) for s in noisy_stacks(keyboard(["32", "16", "01"]), 3)]
+
+    class FloatStacks(FrameSource):
+        n = 3
+
+        def __iter__(self):  # type: ignore[no-untyped-def]
+            for i, images in enumerate(frames):
+                yield Stack(images, np.full(3, 0.25 * i), i)
+
+    sink = BagSink(tmp_path / "bag")
+    with pytest.warns(UserWarning, match="float32 images are not recorded") as seen:
+        try:
+            run_live(FloatStacks(), make_pipeline(n_cameras=3, safety=no_self_test), rate=40,
+                     sinks=[sink], max_steps=3)  # fmt: skip
+        finally:
+            sink.close()
+    assert len([w for w in seen if "not recorded" in str(w.message)]) == 1
+    assert sink.skipped_float_stacks == 3
+    topics = {t for t, *_ in read_mcap(tmp_path / "bag")}
+    assert not any(t.startswith("/focusnav/camera/") for t in topics)
+    assert {"/cmd_vel", "/focusnav/depth_map", "/focusnav/status"} <= topics

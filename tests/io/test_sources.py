@@ -115,6 +115,15 @@ def test_camera_source_absent_device() -> None:
         CameraSource([97])
 
 
+def test_frame_shift_px_refuses_what_it_cannot_correlate() -> None:
+    a = np.random.default_rng(0).random((32, 32))
+    for bad in (0, 2.5, True):
+        with pytest.raises(InputError, match=f"max_side: expected a whole number >= 4, got {bad}"):
+            frame_shift_px(a, a, max_side=bad)
+    with pytest.raises(InputError, match=r"at least 4x4 pixels expected, got \(2, 32\)"):
+        frame_shift_px(a[:2], a[:2])
+
+
 def test_frame_shift_px_analytic() -> None:
     rng = np.random.default_rng(6)
     base = cv2.GaussianBlur(texture(rng, (240, 320)).astype(np.float32), (0, 0), 2.0)

@@ -334,6 +334,26 @@ def test_sweep_file_entry_types(
     assert "s.toml" in err and match in err
 
 
+def test_a_bad_scenario_or_parameter_from_a_sweep_file_names_the_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = tmp_path / "s.toml"
+    f.write_text('scenarios = "lectur-room"\nseeds = 0\nduration_s = 1\n[set]\n"rig.heigth"=0.7\n')
+    out = ["--serial", "--out", str(tmp_path / "o")]
+    assert main(["sweep", str(f), *out]) == 2
+    err = capsys.readouterr().err
+    assert "did you mean 'lecture-room'" in err
+    assert "(sweep file " in err and "s.toml' gave scenarios, rig.heigth)" in err
+    # what the command line gives instead is not blamed on the file
+    assert main(["sweep", str(f), "--scenarios", "doorway", *out]) == 2
+    err = capsys.readouterr().err
+    assert "did you mean 'height_m'" in err and "s.toml' gave rig.heigth)" in err
+    assert main(["sweep", str(f), "--scenarios", "doorway", "--set", "rig.heigth=0.7", *out]) == 2
+    err = capsys.readouterr().err
+    assert "did you mean 'height_m'" in err and "s.toml" not in err
+    assert not (tmp_path / "o").exists()
+
+
 def test_a_corrupt_part_file_is_named_and_its_episode_run_again(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -115,7 +115,15 @@ def _build_spec(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
         seeds = parse_seeds(args.seeds)
     if args.duration is not None:
         duration = args.duration
-    params.update(parse_set(args.set))
+    given = parse_set(args.set)
+    if args.file is not None:
+        # what the file still decides, for the simulator check's message (below)
+        mine = (["scenarios"] if args.scenarios is None else []) + [
+            k for k in params if k not in given
+        ]
+        if mine:
+            extra["_from_file"] = f"sweep file {str(args.file)!r} gave {', '.join(mine)}"
+    params.update(given)
     if args.episode_fn is not None:
         fn = args.episode_fn
     spec = SweepSpec(scenarios, seeds, duration, params, fn=fn, label=label)
@@ -124,8 +132,16 @@ def _build_spec(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
 
 def run(args: argparse.Namespace) -> int:
     from focusnav.sweep import load_results, run_sweep
+    from focusnav.sweep._run import check_simulator_inputs
 
     spec, extra = _build_spec(args)
+    if "_from_file" in extra:
+        # run_sweep makes this check too (it is cheap); made here first, its error also
+        # says which scenarios and parameters came from the file
+        try:
+            check_simulator_inputs(spec)
+        except ConfigError as exc:
+            raise ConfigError(f"{exc} ({extra['_from_file']})") from None
     out = args.out if args.out is not None else extra.get("out")
     if out is None:
         raise ConfigError("sweep: missing --out DIR (or 'out' in the sweep file)")

@@ -15,6 +15,7 @@ import socket
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -236,7 +237,8 @@ class BagSink:
     Each camera image is stamped with its own capture time when the source stamps its
     frames on the loop's clock (live cameras: :func:`run_live` sets ``stamps_on_clock``), so
     a replay of the bag sees the cameras' real spread; otherwise (files) with the cycle's
-    time. Float stacks are not recorded as images (``skipped_float_stacks`` counts them).
+    time. Float stacks are not recorded as images: the first one warns, and
+    ``skipped_float_stacks`` counts them.
     """
 
     #: Whether ``stack.stamps`` are on the loop's clock (set by :func:`run_live`).
@@ -269,6 +271,13 @@ class BagSink:
                     stamps = [min(self._ns(float(st)), ns) for st in stack.stamps]
                 self.bag.write_images(stamps, images, log_ns=ns)
             else:
+                if not self.skipped_float_stacks:
+                    warnings.warn(
+                        f"BagSink: {images.dtype.name} images are not recorded (a ROS image "
+                        f"here is mono8 or mono16); the bag {str(self.bag.path)!r} keeps "
+                        "the depth maps, commands and status of every cycle",
+                        stacklevel=2,
+                    )
                 self.skipped_float_stacks += 1
         if result.depth is not None:
             self.bag.write_depth(ns, np.asarray(result.depth.labels))

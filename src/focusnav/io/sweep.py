@@ -103,9 +103,16 @@ def frame_shift_px(a: np.ndarray, b: np.ndarray, *, max_side: int = 640) -> tupl
     (dx, dy) : tuple of float, pixels
         Shift of ``b`` relative to ``a`` (x right, y down).
     """
+    a, b = np.asarray(a), np.asarray(b)
     if a.shape != b.shape or a.ndim != 2:
         raise InputError(
             f"frame_shift_px: expected two equal (H, W) frames, got {a.shape}, {b.shape}"
+        )
+    if min(a.shape) < 4:
+        raise InputError(f"frame_shift_px: frames of at least 4x4 pixels expected, got {a.shape}")
+    if isinstance(max_side, bool) or not isinstance(max_side, (int, np.integer)) or max_side < 4:
+        raise InputError(
+            f"frame_shift_px: max_side: expected a whole number >= 4, got {max_side!r}"
         )
     factor = max(1, math.ceil(max(a.shape) / max_side))
     pa, pb = _prepare(a, factor), _prepare(b, factor)
