@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from _bags import read_mcap
@@ -13,17 +15,21 @@ from focusnav.io.bags import SIM_EPOCH_NS
 
 
 def test_simulated_run_bag(tmp_path: Path) -> None:
+    from focusnav import depth_map
     from focusnav.sim.run import simulate
 
     out = tmp_path / "sim"
     with SimBagRecorder(out) as rec:
+        # a start away from the origin and turned 40 degrees, so that odometry and tf
+        # that swapped x and y or mirrored the yaw would show
         result = simulate(
             "empty-floor",
-            duration_s=0.5,
-            overrides={"rig.width_px": 160, "rig.height_px": 120},
+            duration_s=1.0,
+            overrides={"world.start": (0.5, -0.3, 40.0)},
             recorder=rec,
+            movie_frames=0,
         )
-    assert rec.cycles == 2
+    assert rec.cycles == 4
     msgs = read_mcap(out)
     types = {topic: schema for topic, schema, _, _ in msgs}
     assert types == {
@@ -37,10 +43,14 @@ def test_simulated_run_bag(tmp_path: Path) -> None:
         "/odom": "nav_msgs/msg/Odometry",
         "/tf": "tf2_msgs/msg/TFMessage",
     }
-    odom = [d for t, _, _, d in msgs if t == "/odom"]
-    tf = [d for t, _, _, d in msgs if t == "/tf"]
-    near = [d for t, _, _, d in msgs if t == "/focusnav/camera/near/image_raw"]
-    assert len(odom) == len(tf) == len(near) == 2
+
+    def on(topic: str) -> list:  # type: ignore[type-arg]
+        return [d for t, _, _, d in msgs if t == topic]
+
+    odom, tf = on("/odom"), on("/tf")
+    cams = [on(f"/focusnav/camera/{c}/image_raw") for c in ("near", "medium", "far")]
+    assert len(odom) == len(tf) == 4 and all(len(c) == 4 for c in cams)
+    assert result.path[0, 1:4].tolist() == [0.5, -0.3, math.radians(40.0)]
     for k, (o, f) in enumerate(zip(odom, tf, strict=True)):
         t, x, y, yaw = result.path[k, :4]
         assert o.header.stamp.sec * 10**9 + o.header.stamp.nanosec == SIM_EPOCH_NS + round(t * 1e9)
@@ -48,15 +58,30 @@ def test_simulated_run_bag(tmp_path: Path) -> None:
         assert (o.pose.pose.position.x, o.pose.pose.position.y) == (x, y)
         q = o.pose.pose.orientation
         assert (q.x, q.y) == (0.0, 0.0)
-        assert abs(math.atan2(2 * q.w * q.z, 1 - 2 * q.z**2) - yaw) < 1e-12
+        assert abs(q.z - math.sin(yaw / 2)) < 1e-12 and abs(q.w - math.cos(yaw / 2)) < 1e-12
         tr = f.transforms[0]
         assert (tr.transform.translation.x, tr.transform.translation.y) == (x, y)
-    assert (near[0].height, near[0].width, near[0].encoding) == (120, 160, "mono8")
-    dms = [d for t, _, _, d in msgs if t == "/focusnav/depth_map"]
-    labels = mono8_to_labels(
-        np.frombuffer(bytes(dms[0].data), np.uint8).reshape(dms[0].height, dms[0].width)
-    )
-    assert labels.shape == (5, 8) and labels.min() >= -2 and labels.max() <= 2
+        assert (tr.transform.rotation.z, tr.transform.rotation.w) == (q.z, q.w)
+    assert (cams[0][0].height, cams[0][0].width, cams[0][0].encoding) == (480, 640, "mono8")
+    # each recorded depth map is depth_map of the three recorded images of its cycle
+    dms = on("/focusnav/depth_map")
+    assert len(dms) == 4
+
+    def pixels(m: Any) -> np.ndarray:
+        return np.frombuffer(bytes(m.data), np.uint8).reshape(m.height, m.width)
+
+    for k, dm in enumerate(dms):
+        images = np.stack([pixels(c[k]) for c in cams])
+        labels = mono8_to_labels(pixels(dm))
+        np.testing.assert_array_equal(labels, depth_map(images).labels)
+    # the command of each cycle, in both forms, agrees with its status line
+    cmd, stamped = on("/cmd_vel"), on("/cmd_vel_stamped")
+    status = [json.loads(d.data) for d in on("/focusnav/status")]
+    assert len(cmd) == len(stamped) == len(status) == 4
+    for c, s, st in zip(cmd, stamped, status, strict=True):
+        assert (c.linear.x, c.angular.z) == (s.twist.linear.x, s.twist.angular.z)
+        assert (st["reason"] == "clear") == (c.linear.x > 0)
+    assert cmd[-1].linear.x == 0.3048  # bare floor: the paper's full speed, once cleared
 
 
 def test_sim_source_renders_poses_deterministically() -> None:

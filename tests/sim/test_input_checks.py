@@ -398,12 +398,21 @@ def test_simulate_checks_a_python_scenario_start() -> None:
 # ---------------------------------------------------------------------- 10. small ones
 def test_comma_list_value_is_a_list() -> None:
     assert parse_value("0.4,1,2") == [0.4, 1, 2]
-    assert load_scenario("empty-floor", overrides={"rig.focus": parse_value("0.4,1,2")})
+    sc = load_scenario("empty-floor", overrides={"rig.focus": parse_value("0.5,1,2.5")})
+    assert sc.rig.focus_m == (0.5, 1.0, 2.5)
 
 
-def test_scenario_path_that_is_a_directory(tmp_path: Path) -> None:
+def test_scenario_path_that_is_a_directory(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(ConfigError, match=r"is a directory; expected a \.toml or \.yaml file"):
         load_scenario(tmp_path)
+    # a report folder named after a shipped scenario does not hide the scenario
+    shipped = load_scenario("doorway")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "doorway").mkdir()
+    (tmp_path / "mine").mkdir()
+    assert repr(load_scenario("doorway")) == repr(shipped)
+    with pytest.raises(ConfigError, match=r"'mine' is a directory"):
+        load_scenario("mine")
 
 
 def test_bom_empty_and_yaml_files(tmp_path: Path) -> None:

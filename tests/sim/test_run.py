@@ -161,6 +161,35 @@ def test_a_dropoff_turn_before_the_edge_is_a_detection() -> None:
     assert m["falls"] == 0
     assert m["dropoff_approaches"] == 1 and m["dropoff_detections"] == 1
     assert m["false_dropoff_stops"] == 0
+    # the report keeps the moment of the first detection (its event is made in that cycle)
+    det = [e for e in r.events if e.kind == "dropoff_detection"]
+    assert [s.t for s in r.snapshots if "dropoff_detection" in s.why] == [det[0].t]
+
+
+def test_the_report_shows_the_end_of_the_run_and_the_frames_the_pipeline_saw() -> None:
+    sc = _scenario(_corridor().build(), duration=3.0)
+    r = simulate(
+        sc,
+        seed=0,
+        pipeline=ScriptedPipeline(lambda k: Command(0.3, 0.0, "clear")),
+        renderer=FakeRenderer(),
+        faults=["black:camera=1:at=1"],
+        snapshots=3,
+        movie_frames=12,
+    )
+    # path rows are each cycle's start; the run ends one cycle (0.25 s at <= 0.3 m/s) later
+    assert r.final_pose is not None and r.final_pose[0] > r.path[-1, 1]
+    assert r.final_pose[0] - r.path[-1, 1] == pytest.approx(0.25 * 0.3, abs=1e-9)
+    assert r.metrics["distance_m"] == pytest.approx(r.final_pose[0], abs=1e-6)
+    # snapshots and movie frames after the fault show the black camera the pipeline saw
+    late = [s for s in r.snapshots if s.t >= 1.0]
+    early = [s for s in r.snapshots if s.t < 1.0]
+    assert late and early
+    assert all(not s.images[1].any() and s.images[0].any() for s in late)
+    assert all(s.images[1].any() for s in early)
+    movie = {f["t"]: f["image"] for f in r.movie}
+    assert all(not im.any() for t, im in movie.items() if t >= 1.0)
+    assert all(im.any() for t, im in movie.items() if t < 1.0)
 
 
 def test_bad_arguments_are_named() -> None:

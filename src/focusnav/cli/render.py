@@ -146,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     result = {
         "scenario": sc.name,
         "t": args.t,
-        "pose": [x, y, math.degrees(yaw)],
+        "pose": [x, y, round(math.degrees(yaw), 9)],
         "labels": np.asarray(dm.labels).tolist(),
         "margin": [
             [round(float(v), 4) if math.isfinite(v) else None for v in row]

@@ -81,13 +81,19 @@ def _prim_patch(p: Primitive, **kw: Any) -> Any:
     return Polygon(pts, closed=True, **kw)
 
 
+def _floor_grey(z: float, zlo: float, zhi: float) -> tuple[float, float, float]:
+    """The floor shade of height ``z``: darker is lower."""
+    g = 0.55 + 0.35 * ((z - zlo) / (zhi - zlo) if zhi > zlo else 1.0)
+    return (g, g, g * 0.97)
+
+
 def _draw_world(ax: Any, world: World) -> None:
     floors = sorted(world.floors, key=lambda b: b.z1)
     zs = [b.z1 for b in floors]
     zlo, zhi = min(zs), max(zs)
     for b in floors:
-        g = 0.55 + 0.35 * ((b.z1 - zlo) / (zhi - zlo) if zhi > zlo else 1.0)
-        ax.add_patch(_prim_patch(b, facecolor=(g, g, g * 0.97), edgecolor="none", zorder=1))
+        g = _floor_grey(b.z1, zlo, zhi)
+        ax.add_patch(_prim_patch(b, facecolor=g, edgecolor="none", zorder=1))
     for p in world.obstacles:
         colour = "#6b8e23" if p.material.texture in ("bush", "grass") else "#8b5a2b"
         if p.z0 > 0.2:  # slabs (seats, table tops) drawn see-through
@@ -115,11 +121,17 @@ def _topdown(result: SimResult, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(w, h), dpi=110)
     _draw_world(ax, world)
     xy = result.path[:, 1:3]
+    end = result.final_pose
     if len(xy):
+        if end is not None:  # path holds each cycle's start: the run ends one cycle later
+            xy = np.vstack([xy, end[:2]])
+        else:
+            end = tuple(float(v) for v in result.path[-1, 1:4])  # type: ignore[assignment]
+        assert end is not None
         ax.plot(xy[:, 0], xy[:, 1], color="#1f5fbf", lw=1.2, zorder=5, label="robot path")
         ax.plot(*xy[0], "o", color="#1f5fbf", ms=6, zorder=6)
         r = result.scenario.robot.radius_m
-        xe, ye, yawe = result.path[-1, 1:4]
+        xe, ye, yawe = end
         ax.add_patch(Circle((xe, ye), r, fill=False, edgecolor="#1f5fbf", lw=1.5, zorder=6))
         ax.plot(
             [xe, xe + r * math.cos(yawe)],
@@ -128,17 +140,35 @@ def _topdown(result: SimResult, path: Path) -> None:
             lw=1.5,
             zorder=6,
         )
-    if result.movie:
-        for p in result.movie[-1]["people"]:
-            ax.add_patch(_prim_patch(p, facecolor="#d070d0", alpha=0.6, edgecolor="none", zorder=5))
+    people = result.final_people or (result.movie[-1]["people"] if result.movie else [])
+    for p in people:
+        ax.add_patch(_prim_patch(p, facecolor="#d070d0", alpha=0.6, edgecolor="none", zorder=5))
     handles = [
         Line2D([], [], color="#1f5fbf", lw=1.2, label="robot path"),
-        Line2D([], [], color="red", lw=2, label="dropoff edge"),
-        Line2D([], [], color="green", lw=1.5, ls="--", label="doorway"),
+        Line2D([], [], marker="o", color="#1f5fbf", ls="none", ms=6, label="start"),
+        Line2D([], [], marker="o", color="#1f5fbf", mfc="none", ls="none", ms=9, label="end"),
     ]
+    if people:
+        t_end = result.metrics["simulated_time_s"]
+        handles.append(
+            Line2D(
+                [],
+                [],
+                marker="o",
+                color="#d070d0",
+                alpha=0.6,
+                ls="none",
+                ms=8,
+                label=f"people at t = {t_end:.0f} s",
+            )
+        )
+    if world.dropoff_edges():
+        handles.append(Line2D([], [], color="red", lw=2, label="dropoff or step edge"))
+    if world.doorways:
+        handles.append(Line2D([], [], color="green", lw=1.5, ls="--", label="doorway"))
     for kind, (marker, colour, label) in _EVENT_STYLE.items():
         ev = [e for e in result.events if e.kind == kind]
-        if not ev or kind == "doorway_pass":
+        if not ev:
             continue
         ax.scatter(
             [e.x for e in ev],
@@ -152,8 +182,14 @@ def _topdown(result: SimResult, path: Path) -> None:
         handles.append(
             Line2D([], [], marker=marker, color=colour, ls="none", label=f"{label} ({len(ev)})")
         )
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
+    # the bounds, widened to the walls and floors drawn beyond them
+    ext = [_extent(p) for p in (*world.floors, *world.obstacles)]
+    xlo = min([x0, *(e[0] for e in ext)]) - 0.1
+    ylo = min([y0, *(e[1] for e in ext)]) - 0.1
+    xhi = max([x1, *(e[2] for e in ext)]) + 0.1
+    yhi = max([y1, *(e[3] for e in ext)]) + 0.1
+    ax.set_xlim(xlo, xhi)
+    ax.set_ylim(ylo, yhi)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -162,14 +198,37 @@ def _topdown(result: SimResult, path: Path) -> None:
         f"{m['scenario']} seed {m['seed']}: {m['simulated_time_s']:.0f} s, "
         f"{m['distance_m']:.1f} m, "
         f"{m['static_collisions']} collisions, {m['human_contacts']} contacts, {m['falls']} falls, "
-        f"{m['dropoff_detections']}/{m['dropoff_approaches']} dropoffs detected",
+        f"{m['dropoff_detections']}/{m['dropoff_approaches']} dropoffs detected"
+        + (f", {m['doorway_passes']} doorway passes" if world.doorways else ""),
         fontsize=9,
     )
+    zs = sorted({b.z1 for b in world.floors})
+    if len(zs) > 1:  # floor heights: a grey scale
+        from matplotlib.cm import ScalarMappable
+        from matplotlib.colors import ListedColormap
+
+        greys = ListedColormap(
+            [_floor_grey(z, zs[0], zs[-1]) for z in np.linspace(zs[0], zs[-1], 64)]
+        )
+        sm = ScalarMappable(cmap=greys, norm=plt.Normalize(zs[0], zs[-1]))
+        bar = fig.colorbar(sm, ax=ax, location="bottom", fraction=0.04, pad=0.08, aspect=40)
+        bar.set_label("floor height (m)", fontsize=8)
+        bar.ax.tick_params(labelsize=7)
     ax.legend(
         handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False
     )
     fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
+
+
+def _extent(p: Primitive) -> tuple[float, float, float, float]:
+    """``(x0, y0, x1, y1)`` of a primitive's footprint."""
+    if isinstance(p, Cylinder):
+        return (p.x - p.radius, p.y - p.radius, p.x + p.radius, p.y + p.radius)
+    c, s = abs(math.cos(p.yaw)), abs(math.sin(p.yaw))
+    hx = (c * p.lx + s * p.ly) / 2
+    hy = (s * p.lx + c * p.ly) / 2
+    return (p.x - hx, p.y - hy, p.x + hx, p.y + hy)
 
 
 def _strip(result: SimResult, path: Path) -> bool:
@@ -204,21 +263,31 @@ def _strip(result: SimResult, path: Path) -> bool:
         ax = axes[r][n]
         ax.set_xticks([])
         ax.set_yticks([])
+        h_img, w_img = s.images.shape[1:]
         if s.labels is not None:
-            ax.imshow(label_colours(s.labels, n_labels), interpolation="nearest")
+            # drawn over the image's extent, so that each cell sits beside its region
+            rows, cols = s.labels.shape
+            ax.imshow(
+                label_colours(s.labels, n_labels),
+                interpolation="nearest",
+                extent=(0, w_img, h_img, 0),
+            )
             for (i, j), v in np.ndenumerate(s.labels):
                 ax.text(
-                    j,
-                    i,
+                    (j + 0.5) * w_img / cols,
+                    (i + 0.5) * h_img / rows,
                     {-1: "?", -2: "x"}.get(int(v), str(int(v))),
                     ha="center",
                     va="center",
                     fontsize=7,
                 )
         else:
+            ax.set_xlim(0, w_img)
+            ax.set_ylim(h_img, 0)
+            ax.set_aspect("equal")
             ax.text(0.5, 0.5, "no depth map", ha="center", va="center", transform=ax.transAxes)
         if r == 0:
-            ax.set_title("depth map (2 close, 1 med, 0 far)", fontsize=8)
+            ax.set_title("depth map (2 close, 1 med, 0 far,\n? unknown, x invalid)", fontsize=8)
         ax.set_xlabel(f"{s.reason or '-'} / {s.state}", fontsize=7)
     fig.tight_layout()
     fig.savefig(path)

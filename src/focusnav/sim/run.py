@@ -91,6 +91,11 @@ class SimResult(Mapping[str, Any]):
     frames_sha256 : str or None
         Hash of every rendered frame, in order (determinism check); None with a baseline
         sensor (``ideal``, ``sonar``), which renders no frames for the controller.
+    final_pose : (x, y, yaw) or None
+        The robot's pose at the end of the run (``path`` holds the pose at the start of
+        each cycle, so its last row is one cycle before the end).
+    final_people : list of Primitive
+        The people at the end of the run (for drawing).
     """
 
     scenario: Scenario
@@ -101,6 +106,8 @@ class SimResult(Mapping[str, Any]):
     snapshots: list[Snapshot] = field(default_factory=list)
     movie: list[dict[str, Any]] = field(default_factory=list)
     frames_sha256: str | None = ""
+    final_pose: tuple[float, float, float] | None = None
+    final_people: list[Any] = field(default_factory=list)
 
     def __getitem__(self, key: str) -> Any:
         return self.metrics[key]
@@ -377,6 +384,8 @@ def simulate(
             command = queue.pop(0)
             raw_reason = res.raw.reason if res.raw is not None else None
             labels = None if res.depth is None else np.asarray(res.depth.labels)
+            # the events of this cycle (dropoff detections, false stops) count as new too
+            n_events = len(rec.events)
             rec.cycle(
                 t,
                 state,
@@ -396,7 +405,6 @@ def simulate(
                     v=state.v,
                     omega=state.omega,
                 )
-            n_events = len(rec.events)
             near = _near(statics, state, robot)
             # physics over [t, t + cycle] with the command of cycle k - latency
             for j in range(robot.substeps):
@@ -430,7 +438,7 @@ def simulate(
                     Snapshot(
                         t,
                         (float(path[k, 1]), float(path[k, 2]), float(path[k, 3])),
-                        images.copy(),
+                        _seen(images, frame),
                         labels,
                         str(raw_reason or ""),
                         str(res.state),
@@ -443,7 +451,7 @@ def simulate(
                         "t": t,
                         "pose": tuple(path[k, 1:4]),
                         "people": crowd_snapshot(crowd),
-                        "image": images[len(images) // 2].copy(),
+                        "image": _seen(images, frame)[len(images) // 2],
                         "labels": labels,
                         "reason": str(raw_reason or ""),
                         "state": str(res.state),
@@ -487,6 +495,8 @@ def simulate(
         snapshots=snaps,
         movie=movie,
         frames_sha256=digest.hexdigest() if hooks.sensor is None else None,
+        final_pose=(float(state.x), float(state.y), float(state.yaw)),
+        final_people=crowd_snapshot(crowd),
     )
 
 
@@ -519,6 +529,15 @@ def _near(statics: list[Any], state: RobotState, robot: Any) -> list[Any]:
     nearest = min(d for d, _ in body)
     reach = 2 * robot.max_speed_m_s * robot.cycle_s + 1e-6
     return near + [p for d, p in body if d <= nearest + reach]
+
+
+def _seen(images: Any, frame: Any) -> NDArray[np.uint8]:
+    """A copy of what the pipeline saw (the stack after an injected fault; the clean render
+    when no stack was delivered), as 8-bit images for the report."""
+    shown = np.asarray(images if frame is None else frame)
+    if shown.dtype != np.uint8:  # a float stack (fault injection)
+        shown = np.clip(np.rint(shown), 0, 255).astype(np.uint8)
+    return np.array(shown, copy=True)
 
 
 def crowd_snapshot(crowd: Crowd) -> list[Any]:

@@ -136,6 +136,11 @@ def list_scenarios() -> list[dict[str, str]]:
 
 def _resolve(name_or_path: str | Path) -> Path:
     p = Path(name_or_path)
+    shipped = {q.stem: q for q in _scenario_dir().glob("*.toml")}
+    if p.is_dir() and str(name_or_path) in shipped:
+        # a bare shipped name is the shipped scenario, even beside a folder of that name
+        # (say, the report of `focusnav sim doorway --out doorway`)
+        return shipped[str(name_or_path)]
     if p.suffix.lower() in (".toml", *_YAML) or p.exists():
         if not p.exists():
             raise ConfigError(f"scenario file {str(p)!r} does not exist")
@@ -143,7 +148,6 @@ def _resolve(name_or_path: str | Path) -> Path:
             what = "a directory" if p.is_dir() else "not a regular file"
             raise ConfigError(f"scenario file {str(p)!r} is {what}; expected a .toml or .yaml file")
         return p
-    shipped = {q.stem: q for q in _scenario_dir().glob("*.toml")}
     if str(name_or_path) not in shipped:
         raise ConfigError(
             f"unknown scenario {str(name_or_path)!r}{did_you_mean(str(name_or_path), shipped)} "
