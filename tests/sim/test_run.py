@@ -247,3 +247,22 @@ def test_interrupt_keeps_the_cycles_done() -> None:
     assert r.metrics["end_reason"] == "interrupted"
     assert r.metrics["frames"] == 4 and len(r.path) == 4
     assert r.metrics["simulated_time_s"] == pytest.approx(1.0)
+
+
+def test_the_duration_is_rounded_to_the_nearest_cycle_a_tie_up() -> None:
+    from focusnav.cli.sim import _seconds
+
+    sc = _scenario(_corridor().build())
+    for duration, cycles in ((0.625, 3), (0.875, 4), (0.7, 3), (0.1, 1)):
+        still = ScriptedPipeline(lambda k: Command(0, 0, "clear"))
+        r = simulate(
+            sc, duration_s=duration, pipeline=still, renderer=FakeRenderer(), movie_frames=0
+        )
+        assert r.metrics["frames"] == cycles and r.metrics["simulated_time_s"] == 0.25 * cycles
+    assert [_seconds(t) for t in (0.25, 0.5, 2.0, 9.75, 120.0)] == [
+        "0.25",
+        "0.5",
+        "2",
+        "9.75",
+        "120",
+    ]

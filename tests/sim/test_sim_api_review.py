@@ -36,6 +36,10 @@ def doorway():  # type: ignore[no-untyped-def]
         ({"duration_s": math.nan}, r"duration_s: expected a positive number of seconds"),
         ({"duration_s": "1"}, r"duration_s: expected a positive number of seconds"),
         ({"sensor": {"bogus": 1}}, r"sensor: .*'bogus'"),
+        (
+            {"sensor": {"read_nois": 1}},
+            r"sensor: no parameter 'read_nois'; did you mean 'read_noise_dn'",
+        ),
         ({"safety": {"v_max": 1}}, r"safety: unknown safety setting 'v_max'"),
         ({"world": "x"}, r"world: expected a World, got 'x'"),
         ({"robot": {}}, r"robot: expected a Nomad150"),

@@ -36,7 +36,7 @@ def register(sub: Any) -> None:
             "Run the BARN protocol (start (-2.25, 3) facing +y, goal 10 m ahead, success "
             "within 1 m without collision inside the time limit) in each world with the "
             "goal-seeking controller on the chosen sensor, and score it. Exit code: 0 "
-            "no collision or fall in any world (timeouts included); 1 a collision or a fall "
+            "no collision or fall in any world (timeouts do not count); 1 a collision or a fall "
             "in some world; 2 bad input."
         ),
     )

@@ -121,8 +121,9 @@ def _terminate(signum: int, frame: Any) -> None:
 
 
 def _seconds(t: float) -> str:
-    """Seconds for the summary line: one decimal below 10 s (``0.5 s``), whole above."""
-    return f"{t:.1f}" if t < 10 else f"{t:.0f}"
+    """Seconds for the summary line: up to two decimals below 10 s (``0.5 s``, ``0.25 s``),
+    whole above."""
+    return f"{t:.2f}".rstrip("0").rstrip(".") if t < 10 else f"{t:.0f}"
 
 
 def run(args: argparse.Namespace) -> int:

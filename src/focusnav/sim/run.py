@@ -292,7 +292,7 @@ def simulate(
         T = check_duration(duration_s, "simulate: duration_s")
     robot, world = scenario.robot, scenario.world
     cycle = robot.cycle_s
-    n_cycles = max(1, round(T / cycle))
+    n_cycles = max(1, math.floor(T / cycle + 0.5))  # the nearest cycle, a tie rounded up
     ss = np.random.SeedSequence(int(seed))
     people_ss, render_ss, fault_ss, goal_ss = ss.spawn(4)
     people_rng, render_rng = np.random.default_rng(people_ss), np.random.default_rng(render_ss)

@@ -86,6 +86,54 @@ def test_fast_renderer_matches_the_reference_at_occlusion_edges(camera: int) -> 
     assert _sad(fast) / _sad(ref) == pytest.approx(1.0, abs=0.03)
 
 
+def _slanted_wall_scene() -> Scene:
+    """A brick wall turned 50 degrees, 0.13-0.8 m from the lenses (most of the frame), with
+    posts and a carpet behind it: the view of a table top or a wall the robot is touching."""
+    floor = Box(x=0, y=0, lx=40, ly=40, z0=-0.1, z1=0.0, kind="floor", material=Material("carpet"))
+    wall = Box(x=0.35, y=0.0, lx=0.02, ly=1.6, yaw=np.radians(50.0), z0=0.0, z1=1.2,
+               material=Material("wall_rich"))  # fmt: skip
+    posts = tuple(
+        Box(x=0.6, y=y, lx=0.04, ly=0.04, z0=0.0, z1=1.0, material=Material("wall_rich"))
+        for y in (-0.3, -0.1, 0.1, 0.3)
+    )
+    return Scene((floor, wall, *posts))
+
+
+def _inside_the_wall(fill: bool) -> list[tuple[float, float]]:
+    """(RMS error, sharpness ratio) against the reference, per camera, of a crop ~0.2 m away
+    on the wall, well inside its outline."""
+    rig, scene = Rig(), _slanted_wall_scene()
+    res = Renderer(rig, fill=fill).render(scene, (0, 0, 0), rng=np.random.default_rng(0))
+    rows, cols = (200, 232), (300, 340)
+    out = []
+    for camera in range(3):
+        ref = reference_render(
+            rig, scene, (0, 0, 0), camera=camera, rows=rows, cols=cols, samples=96
+        )
+        fast = res.blurred[camera, rows[0] : rows[1], cols[0] : cols[1]]
+        out.append((float(np.sqrt(np.mean((fast - ref) ** 2))), _sad(fast) / _sad(ref)))
+    return out
+
+
+def test_a_near_slanted_surface_without_the_fill_matches_the_reference() -> None:
+    """The control of the test below: the layers alone render the wall as the thin-lens
+    reference does (measured: RMS 0.005-0.008, sharpness within 9 %)."""
+    for rms, ratio in _inside_the_wall(fill=False):
+        assert rms < 0.010 and ratio == pytest.approx(1.0, abs=0.12)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known defect: the disocclusion fill shows the hidden posts and carpet through a "
+    "near surface that spans many layers (the layers of one surface, composited 'over' each "
+    "other, cover less than the surface; the hidden layer behind them fills the rest). "
+    "Measured RMS 0.03-0.05 and up to 2.2x the reference's sharpness; see the README",
+)
+def test_a_near_slanted_surface_hides_what_is_behind_it() -> None:
+    for rms, ratio in _inside_the_wall(fill=True):
+        assert rms < 0.010 and ratio == pytest.approx(1.0, abs=0.12)
+
+
 def test_far_floor_texture_does_not_alias() -> None:
     """Rendering at 160x120 must not be sharper than the same view rendered at 640x480 and
     box-averaged 4x4 (the pixel integral): point-sampled texture would be."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -97,5 +99,12 @@ def test_default_threads_follow_the_environment(monkeypatch: pytest.MonkeyPatch)
     with pytest.raises(ConfigError, match="FOCUSNAV_RENDER_THREADS"):
         default_threads(3)
     monkeypatch.delenv("FOCUSNAV_RENDER_THREADS")
+    # OMP_NUM_THREADS caps the cores' count; it never raises it
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    assert default_threads(3) == 2
+    monkeypatch.setenv("FOCUSNAV_RENDER_THREADS", "3")  # set explicitly: past the cores
+    assert default_threads(3) == 3
+    monkeypatch.delenv("FOCUSNAV_RENDER_THREADS")
     monkeypatch.delenv("OMP_NUM_THREADS")
-    assert 1 <= default_threads(3) <= 3
+    assert default_threads(3) == 2

@@ -51,10 +51,16 @@ def _pool(n: int) -> ThreadPoolExecutor:
 def default_threads(n_cameras: int) -> int:
     """Threads a renderer uses by default: one per camera, at most one per usable core.
 
-    ``FOCUSNAV_RENDER_THREADS`` sets it; else ``OMP_NUM_THREADS`` (Dask sets it to 1 in
-    each worker process, so a sweep's workers do not oversubscribe the cores) caps it.
+    ``FOCUSNAV_RENDER_THREADS`` sets it (up to one per camera, even past the cores); else
+    ``OMP_NUM_THREADS`` (Dask sets it to 1 in each worker process, so a sweep's workers do
+    not oversubscribe the cores) caps it further.
     """
-    for var in ("FOCUSNAV_RENDER_THREADS", "OMP_NUM_THREADS"):
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    limit = {"FOCUSNAV_RENDER_THREADS": n_cameras, "OMP_NUM_THREADS": min(cores, n_cameras)}
+    for var, most in limit.items():
         raw = os.environ.get(var, "").strip()
         if raw:
             try:
@@ -63,11 +69,7 @@ def default_threads(n_cameras: int) -> int:
                 raise ConfigError(f"{var}: expected a positive integer, got {raw!r}") from None
             if v < 1:
                 raise ConfigError(f"{var}: expected a positive integer, got {raw!r}")
-            return max(1, min(v, n_cameras))
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
+            return max(1, min(v, most))
     return max(1, min(cores, n_cameras))
 
 

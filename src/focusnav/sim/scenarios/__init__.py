@@ -643,6 +643,13 @@ def _check_sensor(sensor: Any, pre: str) -> None:
 
     if not isinstance(sensor, Mapping):
         raise ConfigError(f"{pre}sensor: expected a table, got {sensor!r}")
+    known = [f.name for f in fields(SensorModel) if f.init and not f.name.startswith("_")]
+    for key in sensor:
+        if key not in known:  # (a file's short names are resolved before this)
+            raise ConfigError(
+                f"{pre}sensor: no parameter {key!r}{did_you_mean(str(key), known)} "
+                f"(known: {', '.join(known)})"
+            )
     try:
         SensorModel(**sensor)
     except (TypeError, ValueError) as exc:
