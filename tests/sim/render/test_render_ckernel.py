@@ -41,8 +41,12 @@ def test_c_and_numpy_backends_agree() -> None:
     np.testing.assert_allclose(a.blurred, b.blurred, atol=1e-4)
 
 
-@pytest.mark.parametrize("with_hidden", [False, True])
-def test_c_and_numpy_layer_loops_agree(monkeypatch: pytest.MonkeyPatch, with_hidden: bool) -> None:
+@pytest.mark.parametrize(
+    ("with_hidden", "occlusion"), [(False, "over"), (True, "over"), (True, "summed")]
+)
+def test_c_and_numpy_layer_loops_agree(
+    monkeypatch: pytest.MonkeyPatch, with_hidden: bool, occlusion: str
+) -> None:
     """The banded compositor's per-pixel loops (layer weights, coverage, nearer-layer
     coverage, "over") give the same image in C and in NumPy."""
     from focusnav.sim.render import DefocusOptics, _defocus, defocus
@@ -60,9 +64,9 @@ def test_c_and_numpy_layer_loops_agree(monkeypatch: pytest.MonkeyPatch, with_hid
         dio2 = np.full((h, w), np.nan)
         dio2[20:50, 30:60] = np.linspace(0.3, 2.0, h)[20:50, None]
         hidden = (rng.random((h, w), dtype=np.float32), dio2)
-    a = defocus(rad, dio, optics, hidden=hidden)
+    a = defocus(rad, dio, optics, hidden=hidden, fill_occlusion=occlusion)
     monkeypatch.setattr(_defocus, "_ck", None)
-    b = defocus(rad, dio, optics, hidden=hidden)
+    b = defocus(rad, dio, optics, hidden=hidden, fill_occlusion=occlusion)
     np.testing.assert_array_equal(a, b)
 
 

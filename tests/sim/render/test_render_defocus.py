@@ -153,6 +153,61 @@ def test_hidden_surface_fill_changes_only_outlines_of_blurred_foregrounds() -> N
     assert not diff[far_from_outline].any()
 
 
+def _slanted_near_surface() -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """A near surface whose blur runs 10-18 px across its rows (many layers) over a sharp
+    background that the fill knows behind it."""
+    h, w = 100, 120
+    rng = np.random.default_rng(4)
+    back = rng.random((h, w), dtype=np.float32)
+    front = cv2.GaussianBlur(rng.random((h, w), dtype=np.float32), (0, 0), 1.5)
+    rad = back.copy()
+    dio = np.full((h, w), OPTICS.focus_dioptre)
+    rows = slice(20, 80)
+    rad[rows, 20:100] = front[rows, 20:100]
+    ramp = _dioptre_for_blur(10.0) + np.linspace(0, 8.0, 60)[:, None] / OPTICS.slope_px
+    dio[rows, 20:100] = ramp
+    dio2 = np.full((h, w), np.nan)
+    dio2[rows, 20:100] = OPTICS.focus_dioptre
+    return rad, dio, (back, dio2)
+
+
+def test_summed_fill_hides_the_background_inside_a_near_surface_of_many_layers() -> None:
+    """Inside the near surface (farther from its outline than its blur) the "summed" fill
+    gives what no fill gives, while "over" lets the sharp background through; at the
+    outline both fills differ from no fill."""
+    rad, dio, hidden = _slanted_near_surface()
+    plain = defocus(rad, dio, OPTICS, base_sigma_px=0.0, fill=False)
+    over = defocus(rad, dio, OPTICS, base_sigma_px=0.0, hidden=hidden)
+    summed = defocus(rad, dio, OPTICS, base_sigma_px=0.0, hidden=hidden, fill_occlusion="summed")
+    inside = (slice(35, 65), slice(35, 85))
+    assert float(np.abs(summed - plain)[inside].max()) < 1e-5
+    assert float(np.abs(over - plain)[inside].max()) > 0.02  # the defect "summed" mends
+    outline = (slice(20, 80), slice(20, 26))
+    assert float(np.abs(summed - plain)[outline].max()) > 0.02
+
+
+@pytest.mark.parametrize("scene", ["slanted", "scattered"])
+def test_fast_and_straightforward_summed_fills_agree(scene: str) -> None:
+    if scene == "slanted":
+        rad, dio, hidden = _slanted_near_surface()
+    else:  # posts in front of a ramp, the ramp behind them
+        rng = np.random.default_rng(3)
+        h, w = 120, 200
+        rad = rng.random((h, w), dtype=np.float32)
+        ramp = np.linspace(0.4, 2.2, h)[:, None] * np.ones((1, w))
+        dio = ramp.copy()
+        dio2 = np.full((h, w), np.nan)
+        for c0 in range(10, 190, 37):
+            dio[10:110, c0 : c0 + 5] = 2.6
+            dio2[10:110, c0 : c0 + 5] = ramp[10:110, c0 : c0 + 5]
+        hidden = (rng.random((h, w), dtype=np.float32), dio2)
+    a = defocus(rad, dio, OPTICS, hidden=hidden, fill_occlusion="summed")
+    b = defocus_reference_layered(rad, dio, OPTICS, hidden=hidden, fill_occlusion="summed")
+    np.testing.assert_allclose(a, b, atol=2e-5)
+    with pytest.raises(ValueError, match="fill_occlusion: expected one of over, summed"):
+        defocus(rad, dio, OPTICS, hidden=hidden, fill_occlusion="sum")
+
+
 @given(st.integers(min_value=0, max_value=2**32 - 1), st.integers(min_value=0, max_value=12))
 @settings(max_examples=40, deadline=None)
 def test_layer_pieces_partition_the_support(seed: int, pad: int) -> None:

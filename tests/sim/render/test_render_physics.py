@@ -69,13 +69,18 @@ def _occlusion_scene() -> Scene:
     return Scene((floor, obst))
 
 
+@pytest.mark.parametrize("occlusion", ["over", "summed"])
 @pytest.mark.parametrize("camera", [0, 1, 2])
-def test_fast_renderer_matches_the_reference_at_occlusion_edges(camera: int) -> None:
+def test_fast_renderer_matches_the_reference_at_occlusion_edges(
+    camera: int, occlusion: str
+) -> None:
     """A near box's vertical outline over the floor, in each camera (foreground more, less
     and as blurred as the background): RMS on [0, 1] radiance and crop sharpness."""
     rig = Rig()
     scene = _occlusion_scene()
-    res = Renderer(rig).render(scene, (0, 0, 0), rng=np.random.default_rng(0))
+    res = Renderer(rig, fill_occlusion=occlusion).render(
+        scene, (0, 0, 0), rng=np.random.default_rng(0)
+    )
     row = 170
     edge = int(np.flatnonzero(res.depth[camera, row] < 0.9).max())
     rows, cols = (row - 16, row + 16), (edge - 24, edge + 24)
@@ -99,11 +104,12 @@ def _slanted_wall_scene() -> Scene:
     return Scene((floor, wall, *posts))
 
 
-def _inside_the_wall(fill: bool) -> list[tuple[float, float]]:
+def _inside_the_wall(fill: bool, occlusion: str = "over") -> list[tuple[float, float]]:
     """(RMS error, sharpness ratio) against the reference, per camera, of a crop ~0.2 m away
     on the wall, well inside its outline."""
     rig, scene = Rig(), _slanted_wall_scene()
-    res = Renderer(rig, fill=fill).render(scene, (0, 0, 0), rng=np.random.default_rng(0))
+    renderer = Renderer(rig, fill=fill, fill_occlusion=occlusion)
+    res = renderer.render(scene, (0, 0, 0), rng=np.random.default_rng(0))
     rows, cols = (200, 232), (300, 340)
     out = []
     for camera in range(3):
@@ -127,10 +133,17 @@ def test_a_near_slanted_surface_without_the_fill_matches_the_reference() -> None
     reason="known defect: the disocclusion fill shows the hidden posts and carpet through a "
     "near surface that spans many layers (the layers of one surface, composited 'over' each "
     "other, cover less than the surface; the hidden layer behind them fills the rest). "
-    "Measured RMS 0.03-0.05 and up to 2.2x the reference's sharpness; see the README",
+    "Measured RMS 0.03-0.05 and up to 2.2x the reference's sharpness; fill_occlusion='summed' "
+    "mends it (the test after this one) but is not the default yet: see the README",
 )
 def test_a_near_slanted_surface_hides_what_is_behind_it() -> None:
     for rms, ratio in _inside_the_wall(fill=True):
+        assert rms < 0.010 and ratio == pytest.approx(1.0, abs=0.12)
+
+
+def test_the_summed_fill_hides_what_is_behind_a_near_slanted_surface() -> None:
+    """``fill_occlusion="summed"`` (measured: RMS 0.005-0.007, sharpness within 8 %)."""
+    for rms, ratio in _inside_the_wall(fill=True, occlusion="summed"):
         assert rms < 0.010 and ratio == pytest.approx(1.0, abs=0.12)
 
 
@@ -145,3 +158,10 @@ def test_far_floor_texture_does_not_alias() -> None:
     for rows in (slice(0, 24), slice(48, 72), slice(96, 120)):
         ratio = _sad(a[rows]) / _sad(b4[rows])
         assert 0.6 < ratio < 1.15, (rows, ratio)
+
+
+def test_a_misspelt_fill_occlusion_is_named() -> None:
+    from focusnav import ConfigError
+
+    with pytest.raises(ConfigError, match=r"fill_occlusion: .* got 'sumed'; did you mean 'summed'"):
+        Renderer(Rig(width_px=160, height_px=120), fill_occlusion="sumed")

@@ -398,8 +398,10 @@ def _composite(
     base_sigma_px: float,
     fill: bool,
     hidden: tuple[F32, F64] | None,
+    fill_occlusion: str = "over",
 ) -> F32:
     """The straightforward layered defocus: every per-layer step over the whole frame."""
+    _check_occlusion(fill_occlusion)
     valid2 = None
     if fill and hidden is not None:
         rad2, dio2 = hidden
@@ -423,6 +425,7 @@ def _composite(
         front_blur = optics.blur_px(dioptre)
         for k, f in enumerate(fills):
             f[~valid2 | (front_blur < blur[k])] = 0.0
+    summed = fills is not None and fill_occlusion == "summed"
     h, w = radiance.shape
     acc_c = np.zeros((h, w), dtype=np.float32)
     acc_a = np.zeros((h, w), dtype=np.float32)
@@ -438,7 +441,9 @@ def _composite(
     for k in range(layers.size):
         a = alphas[k]
         c = a * radiance
-        if fills is not None:
+        if summed:
+            pass  # the hidden surface is composited after the visible layers (below)
+        elif fills is not None:
             fk = fills[k]
             if fk.any():
                 a = a + fk
@@ -464,6 +469,21 @@ def _composite(
         ab = _filter(a, kern)
         acc_c = cb + (1.0 - ab) * acc_c
         acc_a = ab + (1.0 - ab) * acc_a
+    if summed:
+        assert fills is not None
+        # the hidden surface, front to back: each layer of it seen where the visible layers
+        # nearer than it, their blurred coverages summed, leave the pixel uncovered
+        covered = np.zeros((h, w), dtype=np.float32)
+        for k in range(layers.size - 1, -1, -1):
+            fk = fills[k]
+            if fk.any():
+                kern = disc_kernel(float(blur[k]))
+                seen = np.clip(np.float32(1.0) - covered, 0.0, 1.0)
+                acc_c = acc_c + seen * _filter(fk * rad2, kern)
+                acc_a = acc_a + seen * _filter(fk, kern)
+            a = alphas[k]
+            if (a > 0).any():
+                covered = covered + _filter(a, disc_kernel(float(blur[k])))
     out = np.asarray(acc_c / np.maximum(acc_a, np.float32(1e-6)), dtype=np.float32)
     if base_sigma_px > 0:
         out = np.asarray(
@@ -471,6 +491,28 @@ def _composite(
             dtype=np.float32,
         )
     return out
+
+
+#: How the hidden surface of the disocclusion fill is occluded by the layers in front of
+#: it: ``"over"`` composites it as a layer among the others (each layer over the ones
+#: behind); ``"summed"`` lets it show only where the nearer layers' blurred coverages, added
+#: up, leave the pixel uncovered (the layers of one surface add up to the surface, which
+#: "over" undercounts: see :func:`defocus`).
+FILL_OCCLUSIONS = ("over", "summed")
+
+
+def _check_occlusion(fill_occlusion: str) -> None:
+    if fill_occlusion not in FILL_OCCLUSIONS:
+        raise ValueError(
+            f"fill_occlusion: expected one of {', '.join(FILL_OCCLUSIONS)}, got {fill_occlusion!r}"
+        )
+
+
+def _filter_layer(img: F32, diameter: float) -> F32:
+    """A layer's window blurred by its disc, as the compositors filter it."""
+    if diameter >= PYRAMID_MIN_BLUR_PX:
+        return _filter_reduced(img, diameter)
+    return _filter(img, disc_kernel(diameter))
 
 
 Box = tuple[int, int, int, int]  # (r0, r1, c0, c1), half-open
@@ -746,6 +788,7 @@ def _composite_banded(
     base_sigma_px: float,
     fill: bool,
     hidden: tuple[F32, F64] | None,
+    fill_occlusion: str = "over",
 ) -> F32:
     """:func:`_composite` with every per-layer step on the layer's own window.
 
@@ -767,6 +810,7 @@ def _composite_banded(
             f"hidden: expected (radiance2, dioptre2) of shape {radiance.shape}, got "
             f"{np.shape(hidden[0])} and {np.shape(hidden[1])}"
         )
+    _check_occlusion(fill_occlusion)
     radiance = np.ascontiguousarray(radiance, dtype=np.float32)
     dioptre = np.ascontiguousarray(dioptre, dtype=np.float64)
     h, w = radiance.shape
@@ -799,6 +843,10 @@ def _composite_banded(
     acc_c = np.zeros((h, w), dtype=np.float32)
     acc_a = np.zeros((h, w), dtype=np.float32)
     scratch: F32 | None = None
+    summed = valid2 is not None and fill_occlusion == "summed"
+    # summed: each layer's hidden pixels (rows, columns, coverage, premultiplied radiance),
+    # composited after the loop
+    hidden_at: dict[int, tuple[NDArray[np.int64], NDArray[np.int64], F32, F32]] = {}
     for k in range(n):
         win = bands.box(k)
         a = c = None
@@ -811,7 +859,11 @@ def _composite_banded(
             f = np.concatenate([1.0 - w2[own], w2[below]])
             keep = (f != 0.0) & ~(fb2[idx] < blur[k])
             idx, f = idx[keep], f[keep]
-            if idx.size:
+            if summed:
+                if idx.size:
+                    f32 = np.asarray(f, dtype=np.float32)
+                    hidden_at[k] = (vr[idx], vc[idx], f32, f32 * r2[idx])
+            elif idx.size:
                 fr, fc = vr[idx], vc[idx]
                 fbox: Box = (int(fr.min()), int(fr.max()) + 1, int(fc.min()), int(fc.max()) + 1)
                 big = _union(win, fbox)
@@ -899,6 +951,8 @@ def _composite_banded(
             )
             boxes.append(out_box)
         _over_boxes(acc_c, acc_a, scratch, boxes)
+    if hidden_at:
+        _add_hidden_summed(acc_c, acc_a, hidden_at, bands, blur)
     out = np.asarray(acc_c / np.maximum(acc_a, np.float32(1e-6)), dtype=np.float32)
     if base_sigma_px > 0:
         out = np.asarray(
@@ -906,6 +960,54 @@ def _composite_banded(
             dtype=np.float32,
         )
     return out
+
+
+def _add_hidden_summed(
+    acc_c: F32,
+    acc_a: F32,
+    hidden_at: dict[int, tuple[NDArray[np.int64], NDArray[np.int64], F32, F32]],
+    bands: _Bands,
+    blur: F64,
+) -> None:
+    """The ``"summed"`` fill of :func:`_composite_banded`: the hidden pixels of each layer,
+    front to back, blurred by the layer's disc and added where the visible layers nearer
+    than it, their blurred coverages summed, leave the pixel uncovered."""
+    h, w = acc_c.shape
+    covered = np.zeros((h, w), dtype=np.float32)
+    lowest = min(hidden_at)
+    for k in range(bands.n - 1, lowest - 1, -1):
+        kern_px = disc_kernel(float(blur[k])).shape[0]
+        pad = kern_px // 2
+        got = hidden_at.get(k)
+        if got is not None:
+            fr, fc, f, fc2 = got
+            fbox: Box = (int(fr.min()), int(fr.max()) + 1, int(fc.min()), int(fc.max()) + 1)
+            out_box, filt_box = _grow(fbox, pad, h, w), _grow(fbox, pad + 1, h, w)
+            pair = np.zeros((filt_box[1] - filt_box[0], filt_box[3] - filt_box[2], 2), np.float32)
+            pair[fr - filt_box[0], fc - filt_box[2], 0] = fc2
+            pair[fr - filt_box[0], fc - filt_box[2], 1] = f
+            cab = _filter_layer(pair, float(blur[k]))
+            r0, c0 = out_box[0] - filt_box[0], out_box[2] - filt_box[2]
+            inner = cab[r0 : r0 + out_box[1] - out_box[0], c0 : c0 + out_box[3] - out_box[2]]
+            sl = _sl(out_box)
+            seen = np.clip(np.float32(1.0) - covered[sl], 0.0, 1.0)
+            acc_c[sl] += seen * inner[..., 0]
+            acc_a[sl] += seen * inner[..., 1]
+        win = bands.box(k)
+        if k == lowest or win is None:
+            continue
+        # the visible layer k covers the hidden layers behind it
+        a, _ = bands.alpha(k, win)
+        sb = _bbox(a > 0)
+        if sb is None:
+            continue
+        sbox = (sb[0] + win[0], sb[1] + win[0], sb[2] + win[2], sb[3] + win[2])
+        out_box, filt_box = _grow(sbox, pad, h, w), _grow(sbox, pad + 1, h, w)
+        ab = _filter_layer(np.ascontiguousarray(_embed(a, win, filt_box)), float(blur[k]))
+        r0, c0 = out_box[0] - filt_box[0], out_box[2] - filt_box[2]
+        covered[_sl(out_box)] += ab[
+            r0 : r0 + out_box[1] - out_box[0], c0 : c0 + out_box[3] - out_box[2]
+        ]
 
 
 def hidden_candidates(
@@ -934,6 +1036,7 @@ def defocus_reference_layered(
     base_sigma_px: float = 0.5,
     fill: bool = True,
     hidden: tuple[F32, F64] | None = None,
+    fill_occlusion: str = "over",
 ) -> F32:
     """Layered defocus, every layer filtered over the whole frame (the straightforward way).
 
@@ -956,6 +1059,15 @@ def defocus_reference_layered(
         there is none to show (see :func:`hidden_candidates`): the exact fill. Without
         it, a layer's radiance is extrapolated (normalised box filter) behind the
         layers at least two steps nearer.
+    fill_occlusion : {"over", "summed"}
+        How the nearer layers hide the ``hidden`` surface (:data:`FILL_OCCLUSIONS`).
+        ``"over"`` (the default, which the shipped experiments used) composites it as one
+        more layer; a near surface that spans many layers (slanted, within ~0.3 m of the
+        lens) then lets it show through, because layers composited over one another cover
+        less than the surface they split (two half-covering layers cover 3/4).
+        ``"summed"`` composites it after the visible layers, front to back, where the
+        nearer layers' blurred coverages, added up, leave the pixel uncovered (tested
+        against the thin-lens reference, where ``"over"`` fails).
 
     Returns
     -------
@@ -969,6 +1081,7 @@ def defocus_reference_layered(
         base_sigma_px=base_sigma_px,
         fill=fill,
         hidden=hidden,
+        fill_occlusion=fill_occlusion,
     )
 
 
@@ -981,6 +1094,7 @@ def defocus(
     base_sigma_px: float = 0.5,
     fill: bool = True,
     hidden: tuple[F32, F64] | None = None,
+    fill_occlusion: str = "over",
 ) -> F32:
     """Layered defocus, each layer filtered on its bounding box only (same result).
 
@@ -994,4 +1108,5 @@ def defocus(
         base_sigma_px=base_sigma_px,
         fill=fill,
         hidden=hidden,
+        fill_occlusion=fill_occlusion,
     )

@@ -128,6 +128,12 @@ class Renderer:
         Gaussian for lens, pixel and analog bandwidth, applied after defocus.
     fill : bool, default True
         Disocclusion fill of hidden background before blurring.
+    fill_occlusion : {"over", "summed"}, default "over"
+        How the nearer layers hide the fill's hidden surface. ``"over"`` (what the shipped
+        scenarios' figures were made with) lets it show through a near surface that spans
+        many layers (slanted, within ~0.3 m of a lens: a known defect, see the README);
+        ``"summed"`` does not (tested against the thin-lens reference; slower where the
+        fill is used). See :func:`focusnav.sim.render._defocus.defocus`.
     margin_px : int, default 12
         Extra pixels ray-cast around the frame so that blur near the image border pulls
         in real scene content; beyond the margin the image is mirrored.
@@ -166,6 +172,7 @@ class Renderer:
         step_px: float = 0.5,
         base_sigma_px: float = 0.5,
         fill: bool = True,
+        fill_occlusion: str = "over",
         margin_px: int = 12,
         defocus: str = "fast",
         backend: str = "auto",
@@ -188,6 +195,11 @@ class Renderer:
                 f"defocus: expected one of {sorted(_DEFOCUS)}, got {defocus!r}"
                 f"{did_you_mean(str(defocus), _DEFOCUS)}"
             )
+        if fill_occlusion not in _defocus.FILL_OCCLUSIONS:
+            raise ConfigError(
+                f"fill_occlusion: expected one of {list(_defocus.FILL_OCCLUSIONS)}, got "
+                f"{fill_occlusion!r}{did_you_mean(str(fill_occlusion), _defocus.FILL_OCCLUSIONS)}"
+            )
         if backend not in _BACKENDS:
             raise ConfigError(
                 f"backend: expected one of {list(_BACKENDS)}, got {backend!r}"
@@ -209,6 +221,7 @@ class Renderer:
         self.step_px = float(step_px)
         self.base_sigma_px = float(base_sigma_px)
         self.fill = bool(fill)
+        self.fill_occlusion = fill_occlusion
         self.margin_px = margin_px
         self.defocus = defocus
         self.threads = min(threads, rig.n_cameras)
@@ -296,7 +309,14 @@ class Renderer:
             b = _raycast.screen_boxes(cam, packed)
             seen |= (b[:, 0] < b[:, 1]) & (b[:, 2] < b[:, 3])
         nb = packed.n_boxes
-        config = (self.rig, self.step_px, self.base_sigma_px, self.fill, self.margin_px)
+        config = (
+            self.rig,
+            self.step_px,
+            self.base_sigma_px,
+            self.fill,
+            self.fill_occlusion,
+            self.margin_px,
+        )
         return (
             config,
             (self.defocus, self.backend, MAX_BLUR_PX, _defocus.PYRAMID_MIN_BLUR_PX),
@@ -419,6 +439,7 @@ class Renderer:
                 base_sigma_px=self.base_sigma_px,
                 fill=self.fill,
                 hidden=hidden,
+                fill_occlusion=self.fill_occlusion,
             )
             sl = (slice(m, m + h), slice(m, m + w))
             rad[i], dep[i], blur[i] = r_i[sl], d_i[sl], b_i[sl]

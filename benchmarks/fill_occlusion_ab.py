@@ -1,0 +1,83 @@
+"""A/B: a scenario run in closed loop with each disocclusion-fill occlusion mode.
+
+The renderer's default fill (``fill_occlusion="over"``, which every shipped figure was made
+with) lets the hidden surface show through a near surface that spans many layers (see the
+README, "Known defect"); ``"summed"`` does not. This runs the same scenario, seed and
+duration with each mode (the default renderer otherwise: sensor model of the scenario, all
+cameras) and prints one JSON object per mode with the metrics that the difference moves,
+the frames' hash and the wall time. For deciding when to make ``"summed"`` the default (it
+changes the frames of every scenario, so the experiments must be run again with it).
+
+Usage::
+
+    python benchmarks/fill_occlusion_ab.py lecture-room [--seed 0] [--duration 600]
+        [--modes over,summed] [--out FILE.jsonl]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from focusnav.sim.render import Renderer
+from focusnav.sim.render._defocus import FILL_OCCLUSIONS
+from focusnav.sim.run import simulate
+from focusnav.sim.scenarios import load_scenario
+from focusnav.sim.sensor import SensorModel
+
+KEYS = (
+    "simulated_time_s",
+    "distance_m",
+    "mean_speed_m_s",
+    "static_collisions",
+    "human_contacts",
+    "falls",
+    "dropoff_approaches",
+    "dropoff_detections",
+    "false_dropoff_stops",
+    "doorway_passes",
+    "time_stuck_s",
+    "min_clearance_m",
+)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("scenario")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=float, default=None, help="seconds (scenario's default)")
+    p.add_argument("--modes", default=",".join(FILL_OCCLUSIONS), help="comma-separated")
+    p.add_argument("--out", type=Path, default=None, help="also append the lines to FILE")
+    args = p.parse_args(argv)
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    bad = [m for m in modes if m not in FILL_OCCLUSIONS]
+    if bad or not modes:
+        p.error(f"--modes: expected some of {', '.join(FILL_OCCLUSIONS)}, got {args.modes!r}")
+    sc = load_scenario(args.scenario)
+    for mode in modes:
+        renderer = Renderer(sc.rig, sensor=SensorModel(**sc.sensor), fill_occlusion=mode)
+        t0 = time.perf_counter()
+        r = simulate(
+            sc, seed=args.seed, duration_s=args.duration, renderer=renderer, movie_frames=0
+        )
+        line = {
+            "scenario": sc.name,
+            "seed": args.seed,
+            "fill_occlusion": mode,
+            **{k: r.metrics[k] for k in KEYS},
+            "frames_sha256": r.frames_sha256,
+            "wall_time_s": round(time.perf_counter() - t0, 1),
+        }
+        text = json.dumps(line)
+        print(text, flush=True)
+        if args.out is not None:
+            with args.out.open("a", encoding="utf-8") as fh:
+                fh.write(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
