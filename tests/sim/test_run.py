@@ -266,3 +266,12 @@ def test_the_duration_is_rounded_to_the_nearest_cycle_a_tie_up() -> None:
         "9.75",
         "120",
     ]
+
+
+def test_a_moment_the_safety_layer_overrode_says_why() -> None:
+    """At 160x120 the floor self-test holds the robot, then latches a fault: the report's
+    moments keep the controller's reason and the safe command's."""
+    r = simulate("empty-floor", duration_s=2, movie_frames=0, snapshots=4, overrides=SMALL)
+    pairs = {(s.reason, s.safe_reason, s.state) for s in r.snapshots}
+    assert ("unknown", "self_test", "obstacle_stop") in pairs
+    assert ("unknown", "fault:floor_self_test", "fault") in pairs

@@ -288,7 +288,8 @@ def _strip(result: SimResult, path: Path) -> bool:
             ax.text(0.5, 0.5, "no depth map", ha="center", va="center", transform=ax.transAxes)
         if r == 0:
             ax.set_title("depth map (2 close, 1 med, 0 far,\n? unknown, x invalid)", fontsize=8)
-        ax.set_xlabel(f"{s.reason or '-'} / {s.state}", fontsize=7)
+        safe = f" -> {s.safe_reason}" if s.safe_reason else ""
+        ax.set_xlabel(f"{s.reason or '-'}{safe} / {s.state}", fontsize=7)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

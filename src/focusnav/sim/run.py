@@ -70,6 +70,9 @@ class Snapshot:
     reason: str
     state: str
     why: str = ""
+    #: the reason of the command the safety layer let through, when it is not the
+    #: controller's (``self_test``, ``no_frame``, ``fault:...``)
+    safe_reason: str = ""
 
 
 @dataclass
@@ -443,6 +446,7 @@ def simulate(
                         str(raw_reason or ""),
                         str(res.state),
                         ", ".join(sorted(k.removeprefix("reason:") for k in new_kinds)),
+                        safe_reason=_safe_reason(res, raw_reason),
                     )
                 )
             if movie_every and k % movie_every == 0:
@@ -529,6 +533,13 @@ def _near(statics: list[Any], state: RobotState, robot: Any) -> list[Any]:
     nearest = min(d for d, _ in body)
     reach = 2 * robot.max_speed_m_s * robot.cycle_s + 1e-6
     return near + [p for d, p in body if d <= nearest + reach]
+
+
+def _safe_reason(res: Any, raw_reason: str | None) -> str:
+    """The safe command's reason when the safety layer replaced the controller's."""
+    command = getattr(res, "command", None)
+    reason = str(getattr(command, "reason", "") or "")
+    return "" if reason == str(raw_reason or "") else reason
 
 
 def _seen(images: Any, frame: Any) -> NDArray[np.uint8]:
