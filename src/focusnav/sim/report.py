@@ -408,7 +408,12 @@ def _frame(
     bar = np.full((22, cw, 3), 255, dtype=np.uint8)
     text = f"t={fr['t']:.1f}s {fr['reason'] or '-'} / {fr['state']}"
     cv2.putText(bar, text, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    right = np.concatenate([view, bar, depth], axis=0)
+    focus = result.scenario.rig.focus_m
+    mid = len(focus) // 2  # the movie keeps the middle camera's image
+    title = np.full((22, cw, 3), 255, dtype=np.uint8)
+    cv2.putText(title, f"camera {mid} (focus {focus[mid]:g} m), depth map below",
+                (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)  # fmt: skip
+    right = np.concatenate([title, view, bar, depth], axis=0)
     H = max(img.shape[0], right.shape[0])
     left = np.full((H, img.shape[1], 3), 255, dtype=np.uint8)
     left[: img.shape[0]] = img
