@@ -169,9 +169,18 @@ def test_pitch_envelope_at_070() -> None:
 
 
 def test_other_patterns_and_impossible_ones() -> None:
-    # everything close: a low mount
+    """All-close (a low mount) is possible up to the height that puts the close/medium
+    crossover at the top row's centre (the closed form as in ``_closed_forms``, row 0's
+    centre 192 px above the image centre); a non-monotone pattern is impossible."""
     lo_hi = PAPER.height_range_m(pattern=(2, 2, 2, 2, 2))
-    assert lo_hi is not None and lo_hi[1] < 0.569 * math.sin(math.radians(35)) + 0.1
+    assert lo_hi is not None
+    c = PAPER.crossovers_m()[0]
+    th = math.radians(35)
+    y0 = 192 * 13.75e-6 / PAPER.image_distance_m(1)
+    h_hi = c * (math.sin(th) - y0 * math.cos(th))  # 0.2251 m
+    assert lo_hi[1] == pytest.approx(h_hi, abs=2e-3)
+    # down to where the floor is a few focal lengths from the lens (the search's bottom)
+    assert lo_hi[0] < 0.02
     assert PAPER.height_range_m(pattern=(0, 1, 0, 1, 0)) is None
     with pytest.raises(ConfigError, match="pattern: expected 5 integer labels"):
         PAPER.height_range_m(pattern=(0, 1))

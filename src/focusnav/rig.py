@@ -270,6 +270,20 @@ class Rig:
             v = getattr(self, name)
             if not isinstance(v, int | np.integer) or isinstance(v, bool) or v < 2:
                 raise ConfigError(f"Rig.{name}: expected an integer >= 2, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        # NumPy numbers kept as Python ones (float64 arithmetic, JSON), as focus_m and grid
+        for name in (
+            "focal_length_m",
+            "f_number",
+            "sensor_width_m",
+            "sensor_height_m",
+            "height_m",
+            "convergence_m",
+            "spacing_m",
+            "forward_m",
+            "pitch_deg",
+        ):
+            object.__setattr__(self, name, float(getattr(self, name)))
         if isinstance(self.focus_m, str) or not isinstance(self.focus_m, Sequence | np.ndarray):
             raise ConfigError(
                 f"Rig.focus_m: expected a list of focus distances in m, got {self.focus_m!r}"

@@ -173,8 +173,9 @@ def test_run_world_short_and_deterministic(worlds: list[barn.BarnWorld]) -> None
     a = barn.run_world(w, sensor="ideal", seed=3, time_limit=15.0, record=True)
     b = barn.run_world(w, sensor="ideal", seed=3, time_limit=15.0, record=True)
     assert a == b
-    assert a["status"] in ("timeout", "collision")
-    assert a["time_s"] <= 15.0 and a["time_limit_s"] == 15.0
+    # the run is deterministic: seed 3 drives without touching anything until the limit
+    assert a["status"] == "timeout" and a["success"] is False
+    assert a["time_s"] == 15.0 and a["time_limit_s"] == 15.0
     assert a["distance_m"] > 1.0  # it drove towards the field
     ys = [p[2] for p in a["trajectory"]]
     assert ys[-1] > ys[0] + 1.0  # ... along +y

@@ -250,7 +250,30 @@ def test_calibrate_floor_checks_its_options(kwargs: dict, match: str) -> None:
 
 
 def test_calibrate_floor_takes_a_sources_stacks(floor: list[np.ndarray]) -> None:
+    """A source's Stack objects calibrate exactly as their image arrays do: every field of
+    the result agrees (floor cells, row margins, gains, stability), and an unstable clip
+    given as Stacks is refused for the same reasons as the arrays."""
     from focusnav.io import Stack
 
-    stacks = [Stack(images=f, stamps=np.zeros(len(f)), index=i) for i, f in enumerate(floor)]
-    assert calibrate_floor(stacks).floor_labels == calibrate_floor(floor).floor_labels
+    def as_stacks(frames: list[np.ndarray]) -> list[Stack]:
+        return [Stack(images=f, stamps=np.zeros(len(f)), index=i) for i, f in enumerate(frames)]
+
+    got, want = calibrate_floor(as_stacks(floor)), calibrate_floor(floor)
+    assert got.floor_labels == want.floor_labels == (0, 1, 1, 2, 2)
+    np.testing.assert_array_equal(got.floor_cells, want.floor_cells)
+    for name in ("row_margin", "row_min_margin", "row_stability", "row_agreement"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+    np.testing.assert_array_equal(got.normalisation.gain, want.normalisation.gain)
+    np.testing.assert_array_equal(got.normalisation.offset, want.normalisation.offset)
+    for name in ("n_cameras", "grid", "measure", "width_px", "height_px", "frames", "source"):
+        assert getattr(got, name) == getattr(want, name), name
+    assert got.report() == want.report()
+
+    flipped = [s[:, ::-1, :] for s in floor]
+    unstable = [*floor[:3], *flipped[:3]]
+    with pytest.raises(CalibrationRefused) as arrays:
+        calibrate_floor(unstable)
+    with pytest.raises(CalibrationRefused) as objects:
+        calibrate_floor(as_stacks(unstable))
+    assert any("unstable" in r for r in objects.value.reasons)
+    assert objects.value.reasons == arrays.value.reasons

@@ -471,15 +471,42 @@ def test_run_live_refuses_a_source_with_another_camera_count(
         run_live(None, pipe, rate=4)  # type: ignore[arg-type]
 
 
-def test_a_two_camera_rig_runs_with_its_calibration(tmp_path: Path, no_self_test: Path) -> None:
-    from focusnav import Rig
+def test_a_two_camera_rig_runs_with_its_calibration(
+    tmp_path: Path, stacks: list[np.ndarray], no_self_test: Path
+) -> None:
+    """A 2-image clip (the near and far keyboard frames) calibrates; a pipeline made with
+    that calibration file and a 2-camera rig steps 2-camera stacks: the calibrated
+    normalisation gives the labels, and the floor self-test passes on the calibrated floor
+    (an uncalibrated pipeline's faults). Without the rig, or with a bad grid: ConfigError."""
+    from focusnav import ConfigError, Rig, depth_map
+    from focusnav.io import calibrate_floor
 
+    two = [s[[0, 2]] for s in stacks]
+    cal = calibrate_floor(two[:6])
+    assert cal.n_cameras == 2 and cal.floor_labels == (0, 0, 0, 1, 1)
+    path = save_calibration(cal, tmp_path / "two.toml")
     rig = Rig(focus_m=(0.4, 2.0))
-    pipe = make_pipeline(n_cameras=2, safety=no_self_test, rig=rig)
-    assert pipe.rig.n_cameras == 2
-    with pytest.raises(Exception, match=r"rig=Rig\(focus_m=\.\.\.\)"):
+    pipe = make_pipeline(n_cameras=2, rig=rig, calibration=path)
+    assert pipe.rig.n_cameras == 2 and pipe.rig.focus_m == (0.4, 2.0) and pipe.grid == (5, 8)
+    assert pipe.monitor.expected_floor == (0, 0, 0, 1, 1)
+    results = []
+    for i, stack in enumerate(two[6:10]):
+        res = pipe.step(0.25 * i, stack)
+        want = depth_map(stack, grid=cal.grid, measure=cal.measure, normalisation=cal.normalisation)
+        np.testing.assert_array_equal(res.depth.labels, want.labels)
+        results.append(res)
+    # the self-test holds the robot for its first stacks, then the floor passes it
+    assert [r.command.reason for r in results[:3]] == ["self_test"] * 3
+    assert results[3].state == "ok" and results[3].command.v > 0
+    assert not any("floor_self_test" in e for r in results for e in r.events)
+    # positive control: the same stacks without the calibration fail the floor self-test
+    bare = make_pipeline(n_cameras=2, rig=rig)
+    last = [bare.step(0.25 * i, stack) for i, stack in enumerate(two[6:10])][-1]
+    assert last.state == "fault" and last.command.reason == "fault:floor_self_test"
+
+    with pytest.raises(ConfigError, match=r"rig=Rig\(focus_m=\.\.\.\)"):
         make_pipeline(n_cameras=2, safety=no_self_test)
-    with pytest.raises(Exception, match=r"grid: expected \(rows, cols\)"):
+    with pytest.raises(ConfigError, match=r"grid: expected \(rows, cols\)"):
         make_pipeline(n_cameras=3, safety=no_self_test, grid=(5, 8, 2))
 
 

@@ -6,6 +6,7 @@ import io
 import json
 import socket
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -338,9 +339,18 @@ def test_a_bag_of_video_files_stamps_each_stack_with_its_cycle(
         sink.close()
     assert not sink.stamps_on_clock  # file stamps are frame times, not the loop's clock
     msgs = read_mcap(tmp_path / "bag")
-    cams = sorted({t for t, *_ in msgs if t.startswith("/focusnav/camera/")})
-    stamps = [[m.header.stamp.nanosec for t, _, _, m in msgs if t == c] for c in cams]
-    assert all(len(set(s)) == 1 for s in zip(*stamps, strict=True))
+
+    def ns(m: Any) -> int:
+        return m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+
+    cams = [f"/focusnav/camera/{name}/image_raw" for name in ("near", "medium", "far")]
+    assert {t for t, *_ in msgs if t.startswith("/focusnav/camera/")} == set(cams)
+    # three cycles, then the final (imageless) shutdown stop; one distinct stamp each
+    cmd = [ns(m) for t, _, _, m in msgs if t == "/cmd_vel_stamped"]
+    assert len(cmd) == 4 and cmd == sorted(set(cmd))
+    for c in cams:
+        # one image per cycle, each stamped (in full) with the time of its own cycle
+        assert [ns(m) for t, _, _, m in msgs if t == c] == cmd[:3]
 
 
 def test_a_bag_of_float_images_warns_once_and_keeps_the_rest(

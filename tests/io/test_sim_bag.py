@@ -85,7 +85,12 @@ def test_simulated_run_bag(tmp_path: Path) -> None:
 
 
 def test_sim_source_renders_poses_deterministically() -> None:
+    """Each stack is the render at its own pose: stack k equals a direct render of the
+    scenario's world at poses[k], drawing noise from one generator seeded with ``seed`` (as
+    SimSource does), and stack 1 differs from the pose-0 render by far more than the noise."""
     from focusnav.io.simsource import SimSource
+    from focusnav.sim.run import _build_renderer
+    from focusnav.sim.scenarios import load_scenario
 
     small = {"rig.width_px": 160, "rig.height_px": 120}
     poses = [(0.0, 0.0, 0.0), (0.5, 0.0, 0.3)]
@@ -97,3 +102,22 @@ def test_sim_source_renders_poses_deterministically() -> None:
     np.testing.assert_array_equal(a[0].images, b[0].images)  # same seed, same frame
     np.testing.assert_allclose(a[1].stamps, 0.25)
     assert a[1].extra["pose"] == (0.5, 0.0, 0.3)
+
+    # the same renders made directly, the noise drawn in sequence from one seeded generator
+    scenario = load_scenario("empty-floor", overrides=small)
+    renderer = _build_renderer(scenario)
+    world = scenario.world
+    scene = world.scene(())
+    rng = np.random.default_rng(5)
+    direct = [
+        np.asarray(
+            renderer.render(scene, pose=p, rng=rng, base_z=world.floor_height(p[0], p[1])).images
+        )
+        for p in poses
+    ]
+    for k in range(2):
+        np.testing.assert_array_equal(a[k].images, direct[k])
+    # pose 1 really is another view: its stack is ~5.8 DN (mean abs) from the pose-0 one,
+    # where two noise draws at one pose differ by ~1.4 DN
+    diff = np.abs(a[1].images.astype(float) - a[0].images.astype(float))
+    assert diff.mean() > 3.5

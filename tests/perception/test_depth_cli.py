@@ -112,15 +112,32 @@ def test_keyboard_files(capsys):
 
 
 def test_bench_merges_registered_benchmarks(capsys, monkeypatch):
+    """``focusnav bench`` runs the perception and render benchmarks, in that order; it merges
+    the dicts of the registered benchmarks (passing --quick on) and refuses a benchmark that
+    repeats another's key, naming both."""
     from focusnav.cli import bench
 
-    monkeypatch.setattr(
-        bench, "BENCHMARKS", [lambda quick: {"a_ms": 1.0, "quick": quick}, lambda q: {"b": 2}]
-    )
-    rc, out, _ = run(capsys, "bench", "--quick", "--json")
+    assert bench.BENCHMARKS == [bench.perception_bench, bench.render_bench]
+
+    def first(quick: bool) -> dict:
+        return {"a_ms": 1.0, "quick": quick}
+
+    def second(quick: bool) -> dict:
+        return {"b": 2}
+
+    def clashing(quick: bool) -> dict:
+        return {"b": 3, "a_ms": 4.0, "c": 5}
+
+    monkeypatch.setattr(bench, "BENCHMARKS", [first, second])
+    rc, out, err = run(capsys, "bench", "--quick", "--json")
     assert rc == 0
     assert json.loads(out) == {"a_ms": 1.0, "quick": True, "b": 2}
-    assert bench.perception_bench in bench.__dict__.values()
+    assert "running first" in err and "running second" in err
+    rc, out, _ = run(capsys, "bench", "--json")
+    assert rc == 0 and json.loads(out)["quick"] is False
+    monkeypatch.setattr(bench, "BENCHMARKS", [first, second, clashing])
+    with pytest.raises(RuntimeError, match=r"^benchmark clashing repeats keys \['a_ms', 'b'\]$"):
+        main(["bench", "--json"])
 
 
 def test_bench_references_compute_the_same_sharpness():

@@ -113,9 +113,9 @@ def test_huge_world_file_rejected_before_reading(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["depth", "missing-0.png", "missing-1.png"], "missing-0.png"),
-        (["depth"], "error"),
-        (["depth", "--grid", "banana", "a.png", "b.png"], "grid"),
+        (["depth", "missing-0.png", "missing-1.png"], "missing-0.png: no such file"),
+        (["depth"], "error: expected at least 2 image files (nearest focus first)"),
+        (["depth", "--grid", "banana", "a.png", "b.png"], "--grid: expected ROWSxCOLS"),
         (["no-such-command"], "invalid choice"),
     ],
 )

@@ -12,9 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from focusnav import (
-    ConfigError,
     GainNormalisation,
-    InputError,
     PaperController,
     Rig,
     SafetyConfig,
@@ -61,11 +59,10 @@ def stacks(draw, *, dtype=None, n=None):
 @SETTINGS
 @given(stacks())
 def test_depth_map_total_on_valid_input(case) -> None:
+    """Every valid stack (the strategy builds only valid ones) yields a well-formed map: no
+    error, labels of the grid's shape in {-2, -1, 0..n-1}, one sharpness plane per camera."""
     stack, grid = case
-    try:
-        d = depth_map(stack, grid=grid)
-    except (InputError, ConfigError):  # the documented errors only
-        return
+    d = depth_map(stack, grid=grid)
     n = stack.shape[0]
     assert d.labels.shape == grid and d.labels.dtype == np.int8
     assert set(np.unique(d.labels)) <= {-2, -1, *range(n)}

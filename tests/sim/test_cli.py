@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from focusnav import depth_map
 from focusnav.cli import main
 
 SMALL = ["--set", "rig.width_px=160", "--set", "rig.height_px=120"]
@@ -62,10 +63,11 @@ def test_sim_writes_the_report_and_prints_metrics(
             "--quiet",
         ]
     )
-    assert rc in (0, 1)
     cap = capsys.readouterr()
     m = json.loads(cap.out)
     assert all(k in m for k in KEYS)
+    # the exit status is 1 exactly when the run was unsafe
+    assert rc == (1 if m["static_collisions"] + m["human_contacts"] + m["falls"] > 0 else 0)
     assert m["scenario"] == "doorway" and m["seed"] == 4 and m["frames"] == 8
     assert str(out) in cap.err
     saved = json.loads((out / "metrics.json").read_text())
@@ -73,6 +75,38 @@ def test_sim_writes_the_report_and_prints_metrics(
     for name in ("topdown.png", "strip.png", "run.gif"):
         with Image.open(out / name) as im:
             assert im.size[0] > 100 and im.size[1] > 100
+
+
+CRASH = """\
+name = "crash"
+description = "a low box in the blind spot just ahead of the robot"
+duration_s = 2
+[world]
+bounds = [-4, -4, 4, 4]
+start = [0, 0, 0]
+[[world.floors]]
+rect = [-4, -4, 4, 4]
+[[world.obstacles]]
+type = "box"
+name = "low box"
+x = 0.45
+y = 0
+size = [0.2, 1.0]
+height = 0.1
+"""
+
+
+def test_sim_exits_1_on_a_collision(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A 10 cm box 0.11 m ahead of the body, below the cameras' view: the ideal sensor sees
+    clear floor, the robot drives into the box, and ``focusnav sim`` exits 1."""
+    world = tmp_path / "crash.toml"
+    world.write_text(CRASH)
+    out = tmp_path / "rep"
+    args = ["sim", str(world), "--sensor", "ideal", *SMALL, "--no-movie", "--json", "--quiet"]
+    rc = main([*args, "--out", str(out)])
+    m = json.loads(capsys.readouterr().out)
+    assert m["static_collisions"] == 1 and m["human_contacts"] == 0 and m["falls"] == 0
+    assert rc == 1
 
 
 def test_sim_bad_input_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
@@ -107,9 +141,15 @@ def test_render_writes_cameras_and_prints_labels(
     labels = res["labels"]
     assert len(labels) == 5 and all(len(r) == 8 for r in labels)
     assert all(v in (-2, -1, 0, 1, 2) for r in labels for v in r)
+    images = []
     for i in range(3):
         with Image.open(tmp_path / f"camera_{i}.png") as im:
             assert im.size == (160, 120) and im.mode == "L"
+            images.append(np.asarray(im))
+    # the printed map is focusnav.depth_map of the written images (lossless PNGs)
+    dm = depth_map(np.stack(images), grid=(5, 8), measure="sad")
+    assert labels == dm.labels.tolist()
+    assert res["files"] == [str(tmp_path / f"camera_{i}.png") for i in range(3)]
 
 
 def test_bad_input_found_by_the_simulator_leaves_no_folder_or_bag(tmp_path: Path) -> None:

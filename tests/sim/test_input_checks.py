@@ -9,6 +9,7 @@ import json
 import math
 import re
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -17,6 +18,7 @@ import pytest
 from focusnav import Rig
 from focusnav._util import ConfigError
 from focusnav.cli import main
+from focusnav.control import Command
 from focusnav.sim import load_scenario, simulate
 from focusnav.sim.report import REPORT_FILES, prepare_out_dir
 from focusnav.sim.scenarios import MAX_DURATION_S, parse_value
@@ -182,8 +184,18 @@ def test_rig_rejects_wrong_types(kw: dict[str, Any], msg: str) -> None:
 
 
 def test_rig_accepts_numpy_numbers() -> None:
-    r = Rig(height_m=np.float32(0.7), focus_m=np.array([0.4, 1, 2]), grid=(np.int64(5), 8))
-    assert r.grid == (5, 8) and r.focus_m == (0.4, 1.0, 2.0)
+    """NumPy numbers are taken as their values (none of them the defaults): the focus
+    distances and grid as Python floats and ints."""
+    r = Rig(
+        height_m=np.float32(0.7),
+        focus_m=np.array([0.3, 1, 2.5]),
+        grid=(np.int64(4), 6),
+        width_px=np.int64(320),
+    )
+    assert r.height_m == pytest.approx(0.7) and r.height_m != Rig().height_m
+    assert type(r.height_m) is float and type(r.width_px) is int and r.width_px == 320
+    assert r.grid == (4, 6) and all(type(g) is int for g in r.grid)
+    assert r.focus_m == (0.3, 1.0, 2.5) and all(type(f) is float for f in r.focus_m)
 
 
 @pytest.mark.parametrize(
@@ -328,23 +340,73 @@ def test_start_touching_an_obstacle_is_rejected(
         load_scenario(f)
 
 
-def test_start_next_to_a_walking_person_is_fine(tmp_path: Path) -> None:
-    f = tmp_path / "ok.toml"
+def test_start_on_a_walking_person_is_rejected(tmp_path: Path) -> None:
+    """A walking person the start overlaps is refused as a static one is: the metrics
+    would count a contact at the first sub-step of a robot that never moved."""
+    f = tmp_path / "on.toml"
     f.write_text(WORLD + '[[world.people]]\nx=0.3\ny=0\nbehaviour="random_walk"\n')
-    load_scenario(f)  # people step out of the robot's way
+    with pytest.raises(ConfigError, match=r"world\.start: .* overlaps 'world\.people\[0\]'"):
+        load_scenario(f)
+
+
+def test_a_walking_person_beside_the_start_is_no_contact(tmp_path: Path) -> None:
+    """A walking person 2 cm clear of the body loads where the file puts them and steps out
+    of the way of a robot that stands still (at 160x120 the floor self-test keeps it from
+    driving): no contact."""
+    f = tmp_path / "ok.toml"
+    x = 0.4826 / 2 + 0.22 + 0.02  # body radius + the default person radius + 2 cm
+    f.write_text(WORLD + f'[[world.people]]\nx={x}\ny=0\nbehaviour="random_walk"\n')
+    sc = load_scenario(f, overrides=SMALL_OV)
+    (person,) = sc.world.people
+    assert (person.x, person.y, person.behaviour) == (x, 0.0, "random_walk")
+    assert person.name == "world.people[0]"
+    r = simulate(sc, duration_s=1.0, movie_frames=0)
+    assert r.metrics["distance_m"] == 0.0  # the robot did not move
+    assert r.metrics["human_contacts"] == 0
 
 
 # ----------------------------------------------------------- 6. min_clearance is exact
+class _Arc:
+    """A pipeline that always commands the same arc (0.3 m/s, 0.4 rad/s): a 0.75 m circle."""
+
+    def step(self, t: float, images: Any, *, stamps: Any = None) -> Any:
+        cmd = Command(0.3, 0.4, "clear")
+        return SimpleNamespace(t=t, depth=None, raw=cmd, command=cmd, state="ok", events=())
+
+
+class _Blank:
+    """A renderer of blank frames (the scripted pipeline does not look at them)."""
+
+    def render(self, scene: Any, pose: Any, *, rng: Any, base_z: float = 0.0, **kw: Any) -> Any:
+        return SimpleNamespace(images=np.zeros((3, 12, 16), np.uint8))
+
+
 def test_min_clearance_is_the_true_minimum_far_from_everything() -> None:
-    r = simulate("empty-floor", duration_s=1.0, overrides=SMALL_OV, movie_frames=0)
+    """A robot circling in the middle of the 16 m room, every wall over 6 m away (only the
+    floor is within reach of a cycle, so the nearest walls are added for the clearance): the
+    metric is the brute-force minimum over the poses it samples.
+
+    The metrics sample the pose at the end of every physics sub-step; with one sub-step per
+    cycle those are exactly the path's poses after the first, and the final pose. The
+    closest pose is in the middle of the run (the far side of the circle), not at its ends.
+    """
+    sc = load_scenario("empty-floor", overrides={**SMALL_OV, "robot.substeps": 1})
+    r = simulate(sc, duration_s=12.0, pipeline=_Arc(), renderer=_Blank(), movie_frames=0)
     got = r.metrics["min_clearance_m"]
     assert got is not None
-    sc = r.scenario
+    assert r.metrics["distance_m"] > 3.0  # it moved: most of a 4.7 m circle
     lo, hi = sc.robot.step_tolerance_m, sc.robot.body_height_m
     body = [p for p in sc.world.primitives if p.z1 > lo and p.z0 < hi]
-    brute = min(p.distance_xy(x, y) - sc.robot.radius_m for _, x, y, *_ in r.path for p in body)
-    travel = sc.robot.max_speed_m_s * sc.robot.cycle_s
-    assert brute - travel <= got <= brute + 1e-9
+    assert body  # the four walls
+
+    def clearance(x: float, y: float) -> float:
+        return min(p.distance_xy(x, y) - sc.robot.radius_m for p in body)
+
+    poses = [(float(x), float(y)) for x, y in r.path[1:, 1:3]] + [r.final_pose[:2]]
+    gaps = [clearance(x, y) for x, y in poses]
+    assert min(gaps) > 6.0  # far from everything
+    assert min(gaps) < min(gaps[0], gaps[-1]) - 0.5  # the minimum is mid-run
+    assert got == pytest.approx(min(gaps), abs=1e-6)  # metrics.json rounds to 1 um
 
 
 # ------------------------------------------------------------- 8. no frames, no hash

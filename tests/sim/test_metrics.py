@@ -37,6 +37,25 @@ def _feed(rec, xs, *, y=0.0, yaw=0.0, v=0.3, t0=0.0, dt=0.05, statics=(), people
     return t
 
 
+def _drive(
+    rec: MetricsRecorder,
+    pts: list[tuple[float, float]],
+    yaw: float,
+    *,
+    base_z: float = 0.0,
+    v: float = 0.3,
+    dt: float = 0.05,
+) -> None:
+    """Feed sub-steps and cycles along the points ``pts`` at one heading and level."""
+    t, prev = 0.0, pts[0]
+    for x, y in pts:
+        t += dt
+        s = RobotState(x, y, yaw, base_z=base_z, v=v)
+        rec.substep(t, dt, prev, s, [], [], False)
+        rec.cycle(t, s, got_frame=True, got_depth=True, reason="clear", pipeline_state="ok")
+        prev = (x, y)
+
+
 def test_distance_speed_and_frame_rate() -> None:
     rec = MetricsRecorder(_cliff(), ROBOT)
     xs = [0.01 * i for i in range(101)]
@@ -79,12 +98,21 @@ def test_oblique_approach_angle_and_missed_detection() -> None:
 
 
 def test_driving_along_the_edge_is_not_an_approach_and_a_dropoff_turn_far_away_is_false() -> None:
+    """Driving parallel to the cliff edge (x = 4) with the body ~0.3 m from it is no approach
+    (the edge is beside the robot, not ahead); the same points facing the edge are one. A
+    dropoff turn entered 4 m from any edge, facing away, is one false stop."""
+    path = [(3.45, -2.5 + 0.05 * i) for i in range(100)]  # y from -2.5 to 2.45
+    assert 4.0 - 3.45 - R == pytest.approx(0.3, abs=0.1)
     rec = MetricsRecorder(_cliff(), ROBOT)
-    _feed(rec, [-0.5 + 0.01 * i for i in range(50)], y=2.5, yaw=math.pi / 2)
+    _drive(rec, path, math.pi / 2)
     _feed(rec, [0.0] * 3, y=2.5, yaw=math.pi, reason="dropoff-turn", t0=10)
     m = rec.result(wall_time_s=1.0)
     assert m["dropoff_approaches"] == 0
     assert m["false_dropoff_stops"] == 1  # entering the turn once, not per cycle
+    # positive control: the same points, heading at the edge
+    facing = MetricsRecorder(_cliff(), ROBOT)
+    _drive(facing, path, 0.0)
+    assert facing.result(wall_time_s=1.0)["dropoff_approaches"] == 1
 
 
 def test_contact_is_one_event_while_it_lasts() -> None:
@@ -140,18 +168,24 @@ def test_an_edge_behind_a_wall_is_not_an_approach() -> None:
 
 
 def test_an_edge_of_another_level_is_not_an_approach() -> None:
-    # the robot drives on the lower level towards the riser of the upper one
+    """An edge ahead whose high side is another level (a raised platform's edge seen from the
+    floor below) is no approach; the same drive on the platform's level is one.
+
+    Room floor at z = 0, a platform (2, -1)-(3, 1) at z = 0.178. From (2.8, -1.6) at 75
+    degrees the heading ray meets the platform's x = 3 edge 0.77 m ahead, and the robot is
+    on that edge's high side of its line, so only the level check tells the two apart.
+    """
     w = (
         WorldBuilder(bounds=(-1, -3, 9, 3))
-        .floor((-1, -3, 4, 3), z=-0.5)
-        .floor((4, -3, 9, 3), z=0.0)
+        .floor((-1, -3, 9, 3))
+        .floor((2, -1, 3, 1), z=0.178)
         .build()
     )
-    rec = MetricsRecorder(w, ROBOT)
-    t, prev = 0.0, (1.5, 0.0)
-    for i in range(100):
-        t += 0.05
-        s = RobotState(1.5 + 0.015 * i, 0.0, 0.0, base_z=-0.5, v=0.3)
-        rec.substep(t, 0.05, prev, s, [], [], False)
-        prev = (s.x, s.y)
-    assert rec.result(wall_time_s=0.0)["dropoff_approaches"] == 0
+    a = math.radians(75)
+    path = [(2.8 + 0.002 * i * math.cos(a), -1.6 + 0.002 * i * math.sin(a)) for i in range(5)]
+    below = MetricsRecorder(w, ROBOT)
+    _drive(below, path, a, base_z=0.0)
+    assert below.result(wall_time_s=0.0)["dropoff_approaches"] == 0
+    level = MetricsRecorder(w, ROBOT)  # positive control: on the platform's level
+    _drive(level, path, a, base_z=0.178)
+    assert level.result(wall_time_s=0.0)["dropoff_approaches"] == 1

@@ -182,9 +182,13 @@ def test_write_report_checks_what_it_is_given(tmp_path: Path) -> None:
 def test_controller_options_that_cannot_work_are_refused(
     key: str, value: object, match: str
 ) -> None:
+    """Controller options that cannot work on the grid are refused at load; the largest
+    dropoff count that can work (15 of 16 cells) is taken as given."""
     with pytest.raises(ConfigError, match=match):
         load_scenario("lecture-room", overrides={key: value})
-    assert load_scenario("lecture-room", overrides={"controller.dropoff_far_cells": 15})
+    assert load_scenario("lecture-room").controller == {}
+    ok = load_scenario("lecture-room", overrides={"controller.dropoff_far_cells": 15})
+    assert ok.controller == {"dropoff_far_cells": 15}
 
 
 def test_a_fault_table_value_must_be_a_number(tmp_path: Path) -> None:

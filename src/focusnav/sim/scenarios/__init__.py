@@ -583,8 +583,10 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario
 
 def check_start(world: World, robot: Nomad150, *, source: str = "") -> None:
     """Reject a start pose where the robot's body overlaps a static primitive (a wall, a
-    piece of furniture, the riser of a step) or a ``static`` person: the robot never passes
-    through anything, so it cannot start inside something either.
+    piece of furniture, the riser of a step) or a person: the robot never passes through
+    anything, so it cannot start inside something either, and a walking person it starts
+    touching would count as a contact it never drove into (a crowd is placed more than
+    1 m from the start).
 
     Raises
     ------
@@ -600,10 +602,9 @@ def check_start(world: World, robot: Nomad150, *, source: str = "") -> None:
     base = world.floor_height(x, y)
     solids: list[Any] = list(world.primitives)
     for ps in world.people:
-        if ps.behaviour == "static":
-            z = world.floor_height(ps.x, ps.y)
-            z = z if math.isfinite(z) else 0.0
-            solids.append(Cylinder(ps.x, ps.y, ps.radius_m, z, z + ps.height_m, name=ps.name))
+        z = world.floor_height(ps.x, ps.y)
+        z = z if math.isfinite(z) else 0.0
+        solids.append(Cylinder(ps.x, ps.y, ps.radius_m, z, z + ps.height_m, name=ps.name))
     # a body within CONTACT_M of a primitive is touching it: the metrics would count a
     # collision at the first cycle of a robot that never moved
     lo, hi = base + robot.step_tolerance_m, base + robot.body_height_m  # as body_overlaps
@@ -615,7 +616,7 @@ def check_start(world: World, robot: Nomad150, *, source: str = "") -> None:
                 f"{pre}world.start: the robot's body (radius {robot.radius_m:g} m) at "
                 f"({x:g}, {y:g}) {what} {p.name or type(p).__name__!r} (its footprint is "
                 f"{gap:.3g} m from the centre; a gap under {CONTACT_M * 1e3:g} mm counts as a "
-                "collision); move the start or the obstacle"
+                "collision or a contact); move the start, the obstacle or the person"
             )
 
 
