@@ -455,7 +455,7 @@ def simulate(
                         "t": t,
                         "pose": tuple(path[k, 1:4]),
                         "people": crowd_snapshot(crowd),
-                        "image": _seen(images, frame)[len(images) // 2],
+                        "image": _seen(images, frame, camera=len(images) // 2),
                         "labels": labels,
                         "reason": str(raw_reason or ""),
                         "state": str(res.state),
@@ -542,12 +542,15 @@ def _safe_reason(res: Any, raw_reason: str | None) -> str:
     return "" if reason == str(raw_reason or "") else reason
 
 
-def _seen(images: Any, frame: Any) -> NDArray[np.uint8]:
+def _seen(images: Any, frame: Any, camera: int | None = None) -> NDArray[np.uint8]:
     """A copy of what the pipeline saw (the stack after an injected fault; the clean render
-    when no stack was delivered), as 8-bit images for the report."""
+    when no stack was delivered), as 8-bit images for the report; one camera's only, with
+    ``camera``."""
     shown = np.asarray(images if frame is None else frame)
+    if camera is not None:
+        shown = shown[camera]
     if shown.dtype != np.uint8:  # a float stack (fault injection)
-        shown = np.clip(np.rint(shown), 0, 255).astype(np.uint8)
+        return np.clip(np.rint(shown), 0, 255).astype(np.uint8)
     return np.array(shown, copy=True)
 
 

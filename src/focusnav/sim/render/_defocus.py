@@ -497,7 +497,7 @@ def _composite(
 #: it: ``"over"`` composites it as a layer among the others (each layer over the ones
 #: behind); ``"summed"`` lets it show only where the nearer layers' blurred coverages, added
 #: up, leave the pixel uncovered (the layers of one surface add up to the surface, which
-#: "over" undercounts: see :func:`defocus`).
+#: "over" undercounts: see :func:`defocus_reference_layered`).
 FILL_OCCLUSIONS = ("over", "summed")
 
 
@@ -976,16 +976,15 @@ def _add_hidden_summed(
     covered = np.zeros((h, w), dtype=np.float32)
     lowest = min(hidden_at)
     for k in range(bands.n - 1, lowest - 1, -1):
-        kern_px = disc_kernel(float(blur[k])).shape[0]
-        pad = kern_px // 2
+        pad = disc_kernel(float(blur[k])).shape[0] // 2
         got = hidden_at.get(k)
         if got is not None:
-            fr, fc, f, fc2 = got
-            fbox: Box = (int(fr.min()), int(fr.max()) + 1, int(fc.min()), int(fc.max()) + 1)
+            rows, cols, cover, colour = got
+            fbox: Box = (int(rows.min()), int(rows.max()) + 1, int(cols.min()), int(cols.max()) + 1)
             out_box, filt_box = _grow(fbox, pad, h, w), _grow(fbox, pad + 1, h, w)
             pair = np.zeros((filt_box[1] - filt_box[0], filt_box[3] - filt_box[2], 2), np.float32)
-            pair[fr - filt_box[0], fc - filt_box[2], 0] = fc2
-            pair[fr - filt_box[0], fc - filt_box[2], 1] = f
+            pair[rows - filt_box[0], cols - filt_box[2], 0] = colour
+            pair[rows - filt_box[0], cols - filt_box[2], 1] = cover
             cab = _filter_layer(pair, float(blur[k]))
             r0, c0 = out_box[0] - filt_box[0], out_box[2] - filt_box[2]
             inner = cab[r0 : r0 + out_box[1] - out_box[0], c0 : c0 + out_box[3] - out_box[2]]
