@@ -206,6 +206,8 @@ class Rig:
     focal_length_m : float, m
     f_number : float
     sensor_width_m, sensor_height_m : float, m
+        The pixels are square, ``sensor_width_m / width_px`` on a side: an image whose aspect
+        ratio is not the sensor's (160x90 on a 4:3 sensor) is a crop of it.
     width_px, height_px : int
         Delivered image size.
     focus_m : tuple of float, m
@@ -567,8 +569,9 @@ class Rig:
 
     def _floor_denominator(self, v: NDArray[np.float64], camera: int) -> NDArray[np.float64]:
         """``sin(theta) + y_n cos(theta)`` at image row coordinate ``v`` (0 = top edge)."""
-        pitch_v = self.sensor_height_m / self.height_px
-        y_n = (v - self.height_px / 2.0) * pitch_v / self.image_distance_m(camera)
+        # square pixels, as the renderer's cameras have (pixel_pitch_m): an image whose
+        # aspect ratio is not the sensor's is a crop of it, not a squeezed image
+        y_n = (v - self.height_px / 2.0) * self.pixel_pitch_m / self.image_distance_m(camera)
         th = self.pitch_rad
         return np.asarray(math.sin(th) + y_n * math.cos(th), dtype=np.float64)
 

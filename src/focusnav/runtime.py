@@ -17,6 +17,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -114,6 +115,14 @@ class Pipeline:
                 f"monitor: built for {monitor.n_cameras} cameras and grid {monitor.grid}, but the "
                 f"pipeline has {rig.n_cameras} cameras and grid {self.grid}"
             )
+        if monitor.rig is not None and monitor.rig != rig:
+            raise ConfigError(
+                "monitor: built for another rig than the pipeline's (its close band and its "
+                "floor self-test's labels follow that rig); build it with rig= the pipeline's"
+            )
+        # the robot must be able to stop inside this rig's close band (the monitor checked
+        # its own rig, or none)
+        monitor.config.check_stopping(rig)
         self.monitor = monitor
         from focusnav import PaperController
 
@@ -238,5 +247,8 @@ class Pipeline:
             events = (self._broken,) if first else ()
         if self._broken is not None and state != "fault":
             command, state = Command(0.0, 0.0, "fault:monitor_error"), "fault"
-        tf = float(t) if is_real(t) else float("nan")
+        try:
+            tf = float(t) if is_real(t) else math.nan
+        except OverflowError:  # an integer too large for a float
+            tf = math.nan
         return StepResult(tf, depth, raw, command, state, events, time.perf_counter() - t0)

@@ -12,11 +12,13 @@ from focusnav import ConfigError, Rig, SafetyConfig, SafetyMonitor
 
 def test_defaults_fit_the_close_band() -> None:
     b = SafetyConfig().check_stopping(Rig())
-    # 0.3048 * (0.25 + 0.6) + 0.3048**2 / (2 * 0.5)
-    assert b.reaction_m == pytest.approx(0.3048 * 0.85)
+    # the worst case from the capture of the last clear stack: it is up to the latency
+    # budget old (0.25 s) when judged, held until a tick finds the gap over the timeout (up
+    # to 0.6 + 0.25 s), and the stop acts one cycle later (0.25 s): 1.35 s at v_max
+    assert b.reaction_m == pytest.approx(0.3048 * (0.25 + 0.6 + 0.25 + 0.25))
     assert b.braking_m == pytest.approx(0.3048**2 / 1.0)
     assert b.close_band_m == pytest.approx(0.569, abs=1e-3)
-    assert b.stopping_m == pytest.approx(0.35198, abs=1e-4)
+    assert b.stopping_m == pytest.approx(0.50439, abs=1e-4)
     assert b.fits
 
 
@@ -58,21 +60,23 @@ def test_stopping_distance_check_fails_loudly_at_load() -> None:
     # 0.6 m/s: 0.6 * 0.85 + 0.36 = 0.87 m > 0.569 m
     with pytest.raises(
         ConfigError,
-        match=r"stopping distance 0\.870 m .* exceeds the close "
+        match=r"stopping distance 1\.170 m .* exceeds the close "
         r"band 0\.569 m",
     ):
         SafetyMonitor(SafetyConfig(v_max_m_s=0.6), rig=Rig())
     # an explicit close band is checked at construction already
     with pytest.raises(ConfigError, match=r"exceeds the close band 0\.300 m"):
         SafetyConfig(close_band_m=0.3)
-    # a long timeout alone can break it too: 0.3048 * (0.25 + 1.5) + 0.093 = 0.63 m
+    # a long timeout alone can break it too: 0.3048 * (0.25 + 1.5 + 0.5) + 0.093 = 0.78 m
     with pytest.raises(ConfigError, match=r"frame_timeout_s=1\.5"):
         SafetyConfig(frame_timeout_s=1.5).check_stopping(Rig())
 
 
 def test_stopping_check_uses_the_rig_close_band() -> None:
-    cfg = SafetyConfig(v_max_m_s=0.4)  # 0.4 * 0.85 + 0.16 = 0.50 m
+    cfg = SafetyConfig(v_max_m_s=0.33)  # 0.33 * 1.35 + 0.109 = 0.554 m
     cfg.check_stopping(Rig())  # fits in 0.569 m
+    with pytest.raises(ConfigError, match="exceeds the close band"):
+        SafetyConfig(v_max_m_s=0.4).check_stopping(Rig())  # 0.70 m
     near = Rig(focus_m=(0.3, 0.6, 2.0))  # crossover ~0.40 m
     with pytest.raises(ConfigError, match="exceeds the close band"):
         SafetyMonitor(cfg, rig=near)

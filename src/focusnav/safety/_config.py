@@ -35,9 +35,12 @@ _OMEGA_MAX = 0.5236
 class StoppingBudget:
     """The stopping-distance budget of a configuration (all in metres).
 
-    ``reaction_m = v_max * (max(cycle, latency budget) + frame timeout)`` is the distance
-    driven at full speed before a stop can take effect (the last command is held for up to the
-    frame timeout, and a stop acts one cycle later); ``braking_m = v_max**2 / (2 a)``.
+    ``reaction_m = v_max * (latency budget + frame timeout + 2 cycles)`` is the distance
+    driven at full speed, in the worst case, from the capture of the last stack that saw the
+    way clear until a stop takes effect: that stack may be a latency budget old when it is
+    judged; its command is held while no stack comes, until a cycle finds the gap over the
+    frame timeout (up to a cycle after the timeout ends, as the ticks fall); and that stop acts
+    a cycle later (the command latency). ``braking_m = v_max**2 / (2 a)``.
     """
 
     reaction_m: float
@@ -356,22 +359,23 @@ class SafetyConfig:
 
     def stopping_budget(self, rig: Rig | None = None) -> StoppingBudget:
         """The stopping-distance budget against the close band of ``rig``."""
-        react = self.v_max_m_s * (max(self.cycle_s, self.latency_budget_s) + self.frame_timeout_s)
+        react = self.v_max_m_s * (self.latency_budget_s + self.frame_timeout_s + 2.0 * self.cycle_s)
         brake = self.v_max_m_s**2 / (2.0 * self.decel_m_s2)
         return StoppingBudget(react, brake, self.close_band_for(rig))
 
     def check_stopping(self, rig: Rig | None = None) -> StoppingBudget:
         """Raise :class:`ConfigError` when the robot cannot stop inside the close band.
 
-        ``v_max * (max(cycle, latency budget) + frame timeout) + v_max**2 / (2 decel)`` must
-        not exceed the close band.
+        ``v_max * (latency budget + frame timeout + 2 cycles) + v_max**2 / (2 decel)`` must
+        not exceed the close band (see :class:`StoppingBudget`).
         """
         b = self.stopping_budget(rig)
         if not b.fits:
             raise ConfigError(
                 f"safety: stopping distance {b.stopping_m:.3f} m (reaction "
-                f"{b.reaction_m:.3f} m at v_max_m_s={self.v_max_m_s} over cycle/latency + "
-                f"frame_timeout_s={self.frame_timeout_s} s, plus braking {b.braking_m:.3f} m at "
+                f"{b.reaction_m:.3f} m at v_max_m_s={self.v_max_m_s} over latency_budget_s="
+                f"{self.latency_budget_s} s + frame_timeout_s={self.frame_timeout_s} s + 2 "
+                f"cycles of {self.cycle_s} s, plus braking {b.braking_m:.3f} m at "
                 f"decel_m_s2={self.decel_m_s2}) exceeds the close band {b.close_band_m:.3f} m; "
                 f"lower v_max_m_s or frame_timeout_s, or raise decel_m_s2"
             )

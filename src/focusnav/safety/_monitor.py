@@ -126,7 +126,8 @@ def clamp_command(
 ) -> tuple[Command, bool]:
     """``(Command within limits, finite)``; a non-finite or non-numeric input gives a stop.
 
-    The returned command always satisfies ``v_min <= v <= v_max`` and
+    The returned command always satisfies ``v == 0 or v_min <= v <= v_max`` (a stop, or a
+    reverse speed, stays a stop: the floor ``v_min`` never makes one move) and
     ``|omega| <= omega_max``. ``finite`` is False when either input was not a finite real
     number (NaN, Inf, a bool, a string, None), in which case the command is ``(0, 0)``.
 
@@ -145,7 +146,7 @@ def clamp_command(
     fv, fo = float(v), float(omega)
     if not (math.isfinite(fv) and math.isfinite(fo)):
         return Command(0.0, 0.0, "nonfinite_command"), False
-    fv = min(max(fv, v_min), v_max)
+    fv = 0.0 if fv <= 0.0 else min(max(fv, v_min), v_max)
     fo = min(max(fo, -omega_max), omega_max)
     return Command(fv, fo, reason or "clamped"), True
 
@@ -736,6 +737,17 @@ class SafetyMonitor:
         elif not self._self_test_done:
             state = "obstacle_stop"
             cmd = Command(0.0, 0.0, "self_test")
+        elif self._fresh and not self._judged:
+            # a fresh stack whose depth map was never judged (perception gave none, or
+            # check_depth was not called): nothing says the way is clear
+            state = "obstacle_stop"
+            if not self._stop_active:
+                ev = SafetyEvent(t, "obstacle_stop", "a fresh stack but no depth map judged")
+                self._cycle_events.append(ev)
+                self._log.append(ev)
+            self._stop_active, self._clean = True, 0
+            self._speed_window.clear()
+            cmd = Command(0.0, 0.0, "no_depth")
         elif not (self._fresh and self._judged):
             # No usable stack this cycle, inside the timeout: hold the last safe command (the
             # stopping budget covers it).
