@@ -84,3 +84,28 @@ def test_a_time_too_large_for_a_float_is_a_fault_not_an_exception(floor_source, 
     p = Pipeline(rig=SMALL_RIG)
     r = p.step(10**400, floor_source.frame(rng))
     assert r.state == "fault" and r.command.v == 0.0 and np.isnan(r.t)
+
+
+def test_a_stopped_clock_latches(floor_source, rng) -> None:
+    """The same t every cycle and no stacks: the watchdog, which measures gaps in t, saw no
+    gap and held the last command forever."""
+    p = Pipeline(rig=SMALL_RIG)
+    rs = [p.step(k * DT, floor_source.frame(rng)) for k in range(5)]
+    assert rs[-1].state == "ok" and rs[-1].command.v > 0
+    rs = [p.step(5 * DT, None) for _ in range(6)]
+    # ceil(0.6 / 0.25) + 1 = 4 calls at one t: the fourth repeat latches
+    assert [r.state for r in rs] == ["ok"] * 4 + ["fault"] * 2
+    assert rs[4].command == Command(0.0, 0.0, "fault:clock")
+    assert any("has not advanced for 4 cycles" in e for e in rs[4].events)
+
+
+def test_a_float32_time_latches() -> None:
+    """At epoch times a float32 steps in 128 s: the watchdog could not see a gap."""
+    m = SafetyMonitor(SafetyConfig(floor_self_test=False), rig=SMALL_RIG)
+    assert m.check_frames(np.float32(1.7e9), None) is None
+    d = m.command(np.float32(1.7e9), Command(0.3, 0.0, "clear"))
+    assert d.state == "fault" and d.command.reason == "fault:clock"
+    assert any("float32, too coarse" in e for e in d.events)
+    ok = SafetyMonitor(SafetyConfig(floor_self_test=False), rig=SMALL_RIG)
+    ok.check_frames(np.float64(1.7e9), None)  # a float64 is a time
+    assert ok.command(np.float64(1.7e9), None).state != "fault"

@@ -261,6 +261,7 @@ class SafetyMonitor:
         self._faults: list[SafetyEvent] = []
         self._cycle_events: list[SafetyEvent] = []
         self._last_t: float | None = None
+        self._same_t = 0
         self._last_fresh_t: float | None = None
         self._last_stamps: NDArray[np.float64] | None = None
         self._prev_frames: list[NDArray[Any] | None] = [None] * n
@@ -332,6 +333,20 @@ class SafetyMonitor:
                 f"time {t!r} is not a finite number of seconds, or went backwards "
                 f"(last {self._last_t})",
             )
+            return False
+        if isinstance(t, np.floating) and np.finfo(t.dtype).bits < 64:
+            # float32 steps 128 s at epoch times: the watchdog could not see a gap
+            self._latch(
+                tf,
+                "clock",
+                f"time {t!r} is a {t.dtype.name}, too coarse for seconds; give a float",
+            )
+            return False
+        self._same_t = self._same_t + 1 if tf == self._last_t else 0
+        limit = max(3, math.ceil(self.config.frame_timeout_s / self.config.cycle_s) + 1)
+        if self._same_t >= limit:
+            # a clock that stopped: the watchdog, which measures gaps in t, is blind
+            self._latch(tf, "clock", f"time has not advanced for {self._same_t} cycles (t = {tf})")
             return False
         self._last_t = tf
         if self._last_fresh_t is None:
