@@ -4,9 +4,9 @@ The renderer's default fill (``fill_occlusion="over"``, which every shipped figu
 with) lets the hidden surface show through a near surface that spans many layers (see the
 README, "Known defect"); ``"summed"`` does not. This runs the same scenario, seed and
 duration with each mode (the default renderer otherwise: sensor model of the scenario, all
-cameras) and prints one JSON object per mode with the metrics that the difference moves,
-the frames' hash and the wall time. For deciding when to make ``"summed"`` the default (it
-changes the frames of every scenario, so the experiments must be run again with it).
+cameras) and prints one JSON object per mode with its metrics, the frames' hash and the
+wall time. For deciding when to make ``"summed"`` the default (it changes the frames of
+every scenario, so the experiments must be run again with it).
 
 Usage::
 
@@ -27,21 +27,6 @@ from focusnav.sim.render._defocus import FILL_OCCLUSIONS
 from focusnav.sim.run import simulate
 from focusnav.sim.scenarios import load_scenario
 from focusnav.sim.sensor import SensorModel
-
-KEYS = (
-    "simulated_time_s",
-    "distance_m",
-    "mean_speed_m_s",
-    "static_collisions",
-    "human_contacts",
-    "falls",
-    "dropoff_approaches",
-    "dropoff_detections",
-    "false_dropoff_stops",
-    "doorway_passes",
-    "time_stuck_s",
-    "min_clearance_m",
-)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -67,7 +52,8 @@ def main(argv: list[str] | None = None) -> int:
             "scenario": sc.name,
             "seed": args.seed,
             "fill_occlusion": mode,
-            **{k: r.metrics[k] for k in KEYS},
+            # the metrics that are numbers (not the event list)
+            **{k: v for k, v in r.metrics.items() if isinstance(v, int | float) and k != "seed"},
             "frames_sha256": r.frames_sha256,
             "wall_time_s": round(time.perf_counter() - t0, 1),
         }

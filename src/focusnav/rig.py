@@ -193,6 +193,19 @@ def _positive(name: str, value: float) -> float:
     return v
 
 
+#: Rig fields that must be positive numbers (``convergence_m`` may also be ``inf``), and
+#: the ones that may be any finite number.
+_POSITIVE_FIELDS = (
+    "focal_length_m",
+    "f_number",
+    "sensor_width_m",
+    "sensor_height_m",
+    "height_m",
+    "convergence_m",
+)
+_FINITE_FIELDS = ("spacing_m", "forward_m", "pitch_deg")
+
+
 @dataclass(frozen=True)
 class Rig:
     """A rig of ``n`` fixed-focus cameras looking at the same scene.
@@ -244,18 +257,11 @@ class Rig:
     grid: tuple[int, int] = field(default=(5, 8))
 
     def __post_init__(self) -> None:
-        for name in (
-            "focal_length_m",
-            "f_number",
-            "sensor_width_m",
-            "sensor_height_m",
-            "height_m",
-            "convergence_m",
-        ):
+        for name in _POSITIVE_FIELDS:
             if name == "convergence_m" and self.convergence_m == math.inf:
                 continue
             _positive(name, getattr(self, name))
-        for name in ("spacing_m", "forward_m", "pitch_deg"):
+        for name in _FINITE_FIELDS:
             v = _number(name, getattr(self, name), "a finite number")
             if not math.isfinite(v):
                 raise ConfigError(f"Rig.{name}: expected a finite number, got {v!r}")
@@ -274,17 +280,7 @@ class Rig:
                 raise ConfigError(f"Rig.{name}: expected an integer >= 2, got {v!r}")
             object.__setattr__(self, name, int(v))
         # NumPy numbers kept as Python ones (float64 arithmetic, JSON), as focus_m and grid
-        for name in (
-            "focal_length_m",
-            "f_number",
-            "sensor_width_m",
-            "sensor_height_m",
-            "height_m",
-            "convergence_m",
-            "spacing_m",
-            "forward_m",
-            "pitch_deg",
-        ):
+        for name in (*_POSITIVE_FIELDS, *_FINITE_FIELDS):
             object.__setattr__(self, name, float(getattr(self, name)))
         if isinstance(self.focus_m, str) or not isinstance(self.focus_m, Sequence | np.ndarray):
             raise ConfigError(
