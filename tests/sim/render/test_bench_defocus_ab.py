@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 import pytest
-from conftest import load_benchmark
+from _render_helpers import load_benchmark
 
 from focusnav.sim.render import _defocus, _fast, _renderer
 

@@ -6,7 +6,7 @@ import json
 import math
 
 import pytest
-from conftest import load_benchmark
+from _render_helpers import load_benchmark
 
 from focusnav.sim.render import _fast
 

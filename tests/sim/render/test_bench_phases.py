@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 import pytest
-from conftest import load_benchmark
+from _render_helpers import load_benchmark
 
 
 @pytest.fixture(scope="module")

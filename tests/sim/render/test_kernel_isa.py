@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import load_benchmark
+from _render_helpers import load_benchmark
 
 from focusnav.sim.render import _fast
 

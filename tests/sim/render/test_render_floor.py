@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import carpet_floor
+from _render_helpers import carpet_floor
 
 from focusnav import Rig
 from focusnav.sim.render import Renderer

@@ -6,7 +6,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from conftest import carpet_floor, region_sad
+from _render_helpers import carpet_floor, region_sad
 
 from focusnav import Rig
 from focusnav.sim.primitives import Box, Material, Scene
