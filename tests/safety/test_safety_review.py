@@ -109,3 +109,41 @@ def test_a_float32_time_latches() -> None:
     ok = SafetyMonitor(SafetyConfig(floor_self_test=False), rig=SMALL_RIG)
     ok.check_frames(np.float64(1.7e9), None)  # a float64 is a time
     assert ok.command(np.float64(1.7e9), None).state != "fault"
+
+
+@pytest.mark.parametrize("close_stop", [False, True])
+def test_close_stop_is_a_stop_zone_of_the_monitors_own(floor_source, rng, close_stop) -> None:
+    """With close_stop a controller that drives on into CLOSE cells is stopped (turning
+    still allowed); without it (the default, as the experiments ran) it is only clamped."""
+    close = FLOOR.copy()
+    close[4, 3:5] = 2  # an obstacle straight ahead in the bottom row
+
+    class Reckless:
+        def step(self, labels):  # type: ignore[no-untyped-def]
+            return Command(1.0, 0.2, "reckless")
+
+    def perception(images, **kw):  # type: ignore[no-untyped-def]
+        from focusnav import depth_map
+
+        d = depth_map(images, **kw)
+        if len(seen) >= 5:  # the obstacle appears after the self-test
+            object.__setattr__(d, "labels", close)
+        seen.append(1)
+        return d
+
+    seen: list[int] = []
+    cfg = SafetyConfig(close_stop=close_stop)
+    p = Pipeline(
+        rig=SMALL_RIG,
+        controller=Reckless(),
+        perception=perception,
+        monitor=SafetyMonitor(cfg, rig=SMALL_RIG),
+    )
+    rs = [p.step(k * DT, floor_source.frame(rng)) for k in range(8)]
+    assert rs[4].state == "ok" and rs[4].command.v == pytest.approx(0.3048)
+    if close_stop:
+        assert all(r.state == "obstacle_stop" for r in rs[5:])
+        assert all(r.command.v == 0.0 and r.command.omega == pytest.approx(0.2) for r in rs[5:])
+        assert any("2 CLOSE cells in the forward corridor" in e for e in rs[5].events)
+    else:
+        assert all(r.state == "ok" and r.command.v == pytest.approx(0.3048) for r in rs[5:])

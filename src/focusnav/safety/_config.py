@@ -117,6 +117,11 @@ class SafetyConfig:
         ... and the columns ``[c0, c1)`` (``None``: all columns).
     unknown_stop_cells : int
         This many UNKNOWN or INVALID cells in the corridor make an obstacle stop.
+    close_stop : bool
+        Also stop (an obstacle stop) for any CLOSE cell in the corridor: a stop zone of the
+        monitor's own, independent of the controller, as Nav2's collision monitor has. Off
+        by default: the paper's controller slows and turns away from close cells rather
+        than stopping, and every shipped figure was made without it.
     resume_cycles : int
         An obstacle stop releases after this many clean cycles in a row (hysteresis).
     obstacle_stop_turn : bool
@@ -165,6 +170,7 @@ class SafetyConfig:
     corridor_rows: int = 2
     corridor_cols: tuple[int, int] | None = None
     unknown_stop_cells: int = 1
+    close_stop: bool = False
     resume_cycles: int = 3
     obstacle_stop_turn: bool = True
     floor_self_test: bool = True
@@ -228,7 +234,12 @@ class SafetyConfig:
             "floor_rows",
         ):
             _count(name, getattr(self, name))
-        for name in ("count_compute_latency", "obstacle_stop_turn", "floor_self_test"):
+        for name in (
+            "count_compute_latency",
+            "obstacle_stop_turn",
+            "floor_self_test",
+            "close_stop",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(
                     f"safety.{name}: expected true or false, got {getattr(self, name)!r}"

@@ -594,6 +594,8 @@ class SafetyMonitor:
             self._obstacle_why = (
                 f"{n_unknown} UNKNOWN and {n_invalid} INVALID cells in the forward corridor"
             )
+        elif cfg.close_stop and (n_close := int(np.count_nonzero(corridor == self.n_cameras - 1))):
+            self._obstacle_why = f"{n_close} CLOSE cells in the forward corridor (close_stop)"
         # --- lens obstruction: one camera's sharpness collapsed in most judged cells
         sharp = getattr(depth, "sharpness", None)
         if sharp is not None:
