@@ -109,8 +109,29 @@ def test_frozen_one_camera_only(rng) -> None:
         f[1] = stuck
         d = cycle(m, k * DT, f)
     assert d.state == "fault" and [e for e in d.events if e.startswith("frozen")] == [
-        "frozen: camera 1 repeated a bit-identical frame 2 times"
+        "frozen: camera 1 repeated bit-identical frames 2 times in its last 3 frames"
     ]
+
+
+@pytest.mark.parametrize(
+    ("pattern", "latched_at"),
+    [
+        ([0, 1, 0, 1, 0, 1], 3),  # ping-pong between two stale buffers
+        ([0, 1, 2, 0, 1, 2], 4),  # a ring of three
+        ([0, 0, 1, 1, 2, 2], 3),  # each frame delivered twice (with new stamps)
+    ],
+)
+def test_a_camera_cycling_stale_buffers_is_frozen(rng, pattern, latched_at) -> None:
+    """Not only a frame equal to the previous one: any of the camera's last 8 frames."""
+    m = monitor()
+    bufs = [frames(rng)[1] for _ in range(3)]
+    states = []
+    for k, b in enumerate(pattern):
+        f = frames(rng)
+        f[1] = bufs[b]
+        states.append(cycle(m, k * DT, f).state)
+    assert states.index("fault") == latched_at
+    assert [e.kind for e in m.faults] == ["frozen"]
 
 
 def test_noisy_static_scene_does_not_trip_frozen(rng) -> None:

@@ -89,7 +89,11 @@ class SafetyConfig:
     sync_slop_s : float, s
         Largest accepted spread of the per-camera stamps of one stack.
     freeze_repeats : int
-        A camera delivering this many bit-identical repeats in a row latches ``frozen``.
+        A camera delivering this many repeats within its last ``freeze_history`` frames
+        latches ``frozen`` (a repeat: a frame bit-identical to one of those frames).
+    freeze_history : int
+        How many of a camera's last frames a new one is compared with (8: a driver cycling
+        up to 8 stale buffers, or delivering each frame twice, is caught too).
     dark_level, dark_fraction : float
         A frame with at least ``dark_fraction`` of its pixels at or below ``dark_level`` (of
         full scale) is ``dark``.
@@ -158,6 +162,7 @@ class SafetyConfig:
     close_band_m: float | None = None
     sync_slop_s: float = 0.02
     freeze_repeats: int = 2
+    freeze_history: int = 8
     dark_level: float = 0.03
     dark_fraction: float = 0.95
     saturated_level: float = 0.98
@@ -226,6 +231,7 @@ class SafetyConfig:
             )
         for name in (
             "freeze_repeats",
+            "freeze_history",
             "suspect_cycles",
             "corridor_rows",
             "unknown_stop_cells",

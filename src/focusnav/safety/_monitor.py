@@ -22,6 +22,7 @@ latch.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections import deque
 from collections.abc import Sequence
@@ -264,8 +265,10 @@ class SafetyMonitor:
         self._same_t = 0
         self._last_fresh_t: float | None = None
         self._last_stamps: NDArray[np.float64] | None = None
-        self._prev_frames: list[NDArray[Any] | None] = [None] * n
-        self._repeats = [0] * n
+        # per camera: digests of its last frames, and which of them repeated an earlier one
+        window = max(self.config.freeze_history, self.config.freeze_repeats)
+        self._frame_digests: list[deque[bytes]] = [deque(maxlen=window) for _ in range(n)]
+        self._frame_repeated: list[deque[bool]] = [deque(maxlen=window) for _ in range(n)]
         self._bright_suspect = [0] * n
         self._sharp_suspect = [0] * n
         self._ref_shape: tuple[int, ...] | None = None
@@ -498,26 +501,24 @@ class SafetyMonitor:
                     i,
                 )
                 bad_camera[i] = True
-            prev = self._prev_frames[i]
+            # a frame bit-identical to one of the camera's last freeze_history frames is a
+            # repeat (a frozen driver, or one cycling a few stale buffers); real sensors
+            # always show noise
+            digest = _frame_digest(frame)
+            repeated = digest in self._frame_digests[i]
+            self._frame_digests[i].append(digest)
+            self._frame_repeated[i].append(repeated)
             if not bad_camera[i]:
-                if (
-                    prev is not None
-                    and prev.shape == frame.shape
-                    and prev.dtype == frame.dtype
-                    and np.array_equal(prev, frame)
-                ):
-                    self._repeats[i] += 1
-                else:
-                    self._repeats[i] = 0
-                if self._repeats[i] >= cfg.freeze_repeats:
+                n_rep = sum(self._frame_repeated[i])
+                if repeated and n_rep >= cfg.freeze_repeats:
                     self._latch(
                         t,
                         "frozen",
-                        f"camera {i} repeated a bit-identical frame {self._repeats[i]} times",
+                        f"camera {i} repeated bit-identical frames {n_rep} times in its last "
+                        f"{len(self._frame_repeated[i])} frames",
                         i,
                     )
                     bad_camera[i] = True
-            self._prev_frames[i] = np.array(frame, copy=True)
         ok_means = means[~bad_camera & np.isfinite(means)]
         if ok_means.size >= 2:
             med = float(np.median(means))
@@ -805,6 +806,14 @@ class SafetyMonitor:
         self._fresh = False
         self._judged = False
         return Decision(cmd, state, events)
+
+
+def _frame_digest(frame: NDArray[Any]) -> bytes:
+    """A digest of a frame's pixels, shape and dtype (equal digests: identical frames)."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(f"{frame.shape}{frame.dtype.str}".encode())
+    h.update(np.ascontiguousarray(frame).data)
+    return h.digest()
 
 
 def _finite(t: Any) -> bool:
