@@ -381,3 +381,10 @@ def test_cli_a_misspelt_option_gets_its_commands_usage_and_the_closest_option(
     assert "unrecognized arguments: --zzz" in err and "did you mean" not in err
     assert main(["--zzz"]) == 2
     assert capsys.readouterr().err.startswith("usage: focusnav [-h]")
+
+
+@pytest.mark.parametrize("bad", [None, [1.0, None], "2.0", True, [1, "a"]])
+def test_blur_diameter_refuses_what_is_not_a_distance(bad: object) -> None:
+    """None, text and bools had become nan, a number or 0 m by way of np.asarray."""
+    with pytest.raises(ConfigError, match="distance_m: expected distances in metres"):
+        blur_diameter_m(bad, 1.0, focal_length_m=0.012, f_number=1.4)  # type: ignore[arg-type]

@@ -67,10 +67,10 @@ def blur_diameter_m(
             f"focus_m: {s!r} m is not beyond the focal length {f!r} m (a thin lens focuses "
             "only beyond it; in metres, not millimetres)"
         )
-    try:
-        d = np.asarray(distance_m, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ConfigError(f"distance_m: expected distances in metres, got {distance_m!r}") from None
+    raw = np.asarray(distance_m) if not isinstance(distance_m, str) else None
+    if raw is None or raw.dtype.kind not in "iuf":  # None, a bool or text is no distance
+        raise ConfigError(f"distance_m: expected distances in metres, got {distance_m!r}")
+    d = raw.astype(np.float64)
     # |d - s| / d == |1 - s/d|; written in dioptres so that d = inf is exact.
     with np.errstate(divide="ignore"):
         inv_d = np.where(np.isinf(d), 0.0, 1.0 / d)
@@ -325,6 +325,7 @@ class Rig:
     # ----------------------------------------------------------------- basics
     @property
     def n_cameras(self) -> int:
+        """Number of cameras (one per focus distance)."""
         return len(self.focus_m)
 
     @property
@@ -334,6 +335,7 @@ class Rig:
 
     @property
     def pitch_rad(self) -> float:
+        """Downward pitch of the rig, radians."""
         return math.radians(self.pitch_deg)
 
     def image_distance_m(self, camera: int) -> float:

@@ -174,3 +174,14 @@ def test_perception_bench_reports_the_promised_keys():
         out["opencv_reference_ms"] / out["depth_map_ms"], rel=0.01
     )
     json.dumps(out)  # JSON-able
+
+
+def test_example_on_another_grid_has_no_truth_to_compare(capsys):
+    """The example's true depth is per cell of its 5x8 grid: on another grid the labels are
+    printed without it (the comparison raised a broadcasting error)."""
+    assert main(["depth", "--example", "--grid", "3x4"]) == 0
+    text = capsys.readouterr().out
+    assert "grid 3x4" in text and "synthetic example" not in text
+    assert main(["depth", "--example", "--grid", "3x4", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert len(out["labels"]) == 3 and len(out["labels"][0]) == 4 and "truth" not in out

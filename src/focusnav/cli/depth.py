@@ -164,6 +164,8 @@ def run(args: argparse.Namespace) -> int:
         # Translate "images[i]" into the file it came from.
         msg = re.sub(r"images\[(\d+)\]", lambda m: names[int(m.group(1))], str(exc))
         raise InputError(msg) from None
+    if truth is not None and np.shape(truth) != tuple(dm.grid):
+        truth = None  # the example's true depth is per cell of its own 5x8 grid
     if args.json:
         out = dm.to_dict()
         out["images"] = [str(Path(n)) if not args.example else n for n in names]

@@ -23,7 +23,8 @@ storage; opens in Foxglove and `ros2 bag`) OUT with:
   /focusnav/status      std_msgs/msg/String, JSON {state, reason, events}
 
 all stamped with the stack's newest header stamp and logged at its newest log time, plus
-OUT/focusnav_summary.csv and OUT/focusnav_summary.json (one row per stack).
+OUT/focusnav_summary.csv and OUT/focusnav_summary.json (one row per control cycle,
+including the cycles in which no stack arrived: their index is empty).
 
 BAG is a rosbag2 directory (MCAP or sqlite3 storage) or a bare .mcap / .db3 file. Image
 topics: sensor_msgs/msg/Image (mono8, mono16, rgb8, bgr8) or CompressedImage (JPEG, PNG).

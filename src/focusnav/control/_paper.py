@@ -258,6 +258,7 @@ class PaperController:
 
     @property
     def n_labels(self) -> int:
+        """Number of depth labels the controller reads (0 far ... n - 1 close)."""
         return self._n
 
     @property

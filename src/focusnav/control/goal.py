@@ -86,7 +86,8 @@ class GoalSeekingController:
         Stuck when the best distance to the goal has not improved by ``stall_progress_m``
         for ``stall_window_s``.
     escape_turn_s : (float, float), s
-        Range of the escape turn's duration (at 30 deg/s: 0.5-4 s turns 15-120 degrees).
+        Range of the escape turn's duration (at 30 deg/s the default 1-6 s turns 30-180
+        degrees).
     escape_go_s : float, s
         Time spent wandering with the paper's law after an escape turn.
     """

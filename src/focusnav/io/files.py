@@ -202,9 +202,10 @@ class VideoSource(FrameSource):
 
     Notes
     -----
-    Videos of different lengths stop at the shortest; the frames left over in the others
-    are counted in ``dropped``. Lossy codecs (MJPG, mp4v) smooth fine texture, which is the
-    focus signal: record losslessly (FFV1, PNG-in-AVI) where you can.
+    Videos of different lengths stop at the shortest; the frames already read from the
+    others when it ends are counted in ``dropped``, the rest are never read. Lossy
+    codecs (MJPG, mp4v) smooth fine texture, which is the focus signal: record losslessly
+    (FFV1, PNG-in-AVI) where you can.
     """
 
     def __init__(

@@ -239,6 +239,16 @@ class BagSink:
     a replay of the bag sees the cameras' real spread; otherwise (files) with the cycle's
     time. Float stacks are not recorded as images: the first one warns, and
     ``skipped_float_stacks`` counts them.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag to write (a rosbag2 folder; it must not exist).
+    images : bool
+        Record the camera images (False: depth maps, commands and status only).
+    t0_ns : int, optional
+        Wall time of the first cycle, ns since the epoch (default: now); the loop's
+        monotonic clock is mapped onto it.
     """
 
     #: Whether ``stack.stamps`` are on the loop's clock (set by :func:`run_live`).
@@ -358,7 +368,8 @@ class LiveReport:
         command having been sent.
     dropped_frames : int
         Frames the source read but could not deliver (unpaired within the slop, incomplete
-        sweep, videos of unequal length).
+        sweep, the frames already read from the others when the shortest of unequal videos
+        ends).
     overruns : int
         Cycles that took longer than the period (the loop then skips ahead, no catch-up).
     states : dict of str to int

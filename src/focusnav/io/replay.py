@@ -170,7 +170,10 @@ def replay_bag(
     ------
     InputError
         ``out`` exists, a topic is missing or not an image, an unsupported encoding, no
-        stack paired or none decoded, or footage of another size than ``expect_size``.
+        stack paired or none decoded.
+    ConfigError
+        Footage of another size than ``expect_size`` (a calibration made for other
+        footage), or a source whose camera count is not the pipeline's.
     """
     if not isinstance(out, str | os.PathLike):
         raise InputError(f"out: expected a folder path for the output bag, got {out!r}")

@@ -87,6 +87,7 @@ class GainNormalisation:
 
     @property
     def n_cameras(self) -> int:
+        """Number of cameras the normalisation was made for."""
         return int(self.gain.size)
 
     @classmethod

@@ -1,7 +1,8 @@
 """focusnav.safety: the safety layer between the controller and the actuator.
 
-Public names: :class:`SafetyMonitor`, :class:`SafetyConfig`, :class:`SafetyEvent`,
-:class:`Decision`, :func:`clamp_command`, :data:`FAULT_KINDS`.
+Public names: :class:`SafetyMonitor`, :class:`SafetyConfig`, :class:`StoppingBudget`,
+:class:`SafetyEvent`, :class:`Decision`, :func:`clamp_command`,
+:func:`expected_floor_labels`, :data:`FAULT_KINDS`.
 
 This is research software, not a safety-rated controller: a real robot must also have a
 hardware emergency stop and an independent, rated means of stopping.

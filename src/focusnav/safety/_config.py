@@ -49,10 +49,12 @@ class StoppingBudget:
 
     @property
     def stopping_m(self) -> float:
+        """Reaction plus braking distance, m."""
         return self.reaction_m + self.braking_m
 
     @property
     def fits(self) -> bool:
+        """Whether the robot stops inside the close band."""
         return self.stopping_m <= self.close_band_m
 
 

@@ -101,6 +101,7 @@ class SafetyEvent:
 
     @property
     def latching(self) -> bool:
+        """Whether this event is a fault that latches (stays until ``reset()``)."""
         return self.kind in FAULT_KINDS
 
     def __str__(self) -> str:
@@ -315,6 +316,7 @@ class SafetyMonitor:
 
     @property
     def self_test_passed(self) -> bool:
+        """Whether the floor self-test has run and passed (True when it is turned off)."""
         return self._self_test_done and not any(f.kind == "floor_self_test" for f in self._faults)
 
     def _latch(self, t: float, kind: str, message: str, camera: int | None = None) -> None:

@@ -102,6 +102,7 @@ class Nomad150:
 
     @property
     def radius_m(self) -> float:
+        """Radius of the round body, m."""
         return self.diameter_m / 2
 
     def with_updates(self, **changes: Any) -> Nomad150:

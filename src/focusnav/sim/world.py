@@ -133,7 +133,7 @@ class DropoffEdge:
 
 @dataclass(frozen=True)
 class PersonSpec:
-    """A moving person: a cylinder of ``radius`` and ``height`` driven by a behaviour.
+    """A moving person: a cylinder of ``radius_m`` and ``height_m`` driven by a behaviour.
 
     Parameters
     ----------
@@ -145,13 +145,24 @@ class PersonSpec:
         ``herd`` (walk alongside the robot, slightly ahead, on the side away from ``goal``
         so that the robot turns towards it).
     speed_m_s : float, m/s
-        Walking speed.
+        Walking speed (a ``herd`` person catches up at up to 1.5x it).
+    radius_m, height_m : float, m
+        The person's cylinder.
     area : (x0, y0, x1, y1) or None
         Where waypoints are drawn (None: the world's bounds).
     goal : (x, y) or None
         The herding goal (``herd`` only; None: the side alternates every ~20 s).
+    stop_gap_m : float, m
+        How far short of the robot an ``approach`` person stops.
+    pause_s : float, s
+        The wait at a waypoint (``random_walk``: up to it, drawn each time) or after an
+        approach (``approach``: it).
     start_s : float, s
         Time the person starts moving.
+    material : Material or str
+        Their clothes' texture.
+    name : str
+        For messages (a world file's key path unless it names them).
     """
 
     x: float
@@ -318,10 +329,12 @@ class World:
 
     @property
     def floors(self) -> tuple[Box, ...]:
+        """The floor boxes (their tops are the walkable levels)."""
         return tuple(p for p in self.primitives if isinstance(p, Box) and p.kind == "floor")
 
     @property
     def obstacles(self) -> tuple[Primitive, ...]:
+        """Every primitive that is not a floor (walls, furniture, plants)."""
         return tuple(p for p in self.primitives if p.kind != "floor")
 
     def floor_height(self, x: float, y: float) -> float:
