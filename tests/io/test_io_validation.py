@@ -647,3 +647,39 @@ def test_camera_source_options_are_checked(tmp_path: Path, kwargs: dict, match: 
 
     with pytest.raises(InputError, match=match):
         CameraSource([tmp_path / "none.avi"], **kwargs)
+
+
+def test_sigterm_ends_a_replay_with_its_bag_and_summary(
+    tmp_path: Path,
+    stacks: list[np.ndarray],
+    no_self_test: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """``kill`` or ``timeout`` sends SIGTERM: it had killed the replay mid-write, leaving an
+    MCAP with no metadata that nothing could read and that blocked the rerun."""
+    import json as _json
+    import os
+    import signal
+
+    from focusnav.cli import main
+    from focusnav.runtime import Pipeline
+
+    bag = write_bag(tmp_path / "in", stacks[:8], times_s=[0.25 * i for i in range(8)])
+    calls: list[int] = []
+    real_step = Pipeline.step
+
+    def step(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        if len(calls) == 5:
+            os.kill(os.getpid(), signal.SIGTERM)  # arrives during the fifth cycle
+        return real_step(self, *args, **kwargs)
+
+    monkeypatch.setattr(Pipeline, "step", step)
+    out = tmp_path / "out"
+    rc = main(["replay", str(bag), "--image-topics", ",".join(TOPICS), "--out", str(out),
+               "--safety", str(no_self_test)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 130 and "focusnav: interrupted" in err and "Traceback" not in err
+    assert (out / "metadata.yaml").is_file()
+    assert 4 <= _json.loads((out / "focusnav_summary.json").read_text())["stacks"] < 8

@@ -162,3 +162,43 @@ def test_bad_input_found_by_the_simulator_leaves_no_folder_or_bag(tmp_path: Path
     (kept / "notes.txt").write_text("mine")
     assert main([*args, "--out", str(kept)]) == 2
     assert (kept / "notes.txt").read_text() == "mine"  # a folder the user had stays
+
+
+def test_a_signal_while_the_report_is_written_leaves_it_whole(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """SIGTERM (or a second Ctrl-C) during the report's writing had left a report with some
+    files of this run and some of the last; it is now held until the report is done."""
+    import os
+    import signal
+
+    from focusnav.sim import report
+
+    real = report.write_report
+
+    def interrupted_write(*a, **kw):  # type: ignore[no-untyped-def]
+        os.kill(os.getpid(), signal.SIGTERM)  # arrives mid-write
+        return real(*a, **kw)
+
+    monkeypatch.setattr(report, "write_report", interrupted_write)
+    out = tmp_path / "r"
+    rc = main(["sim", "doorway", "--duration", "0.5", *SMALL, "--out", str(out), "--json"])
+    captured = capsys.readouterr()
+    assert rc == 130
+    assert "interrupted while the report was written" in captured.err
+    m = json.loads(captured.out)
+    assert m["end_reason"] == "duration"
+    assert json.loads((out / "metrics.json").read_text())["end_reason"] == "duration"
+    assert {p.name for p in out.iterdir()} >= {"metrics.json", "topdown.png", "strip.png"}
+
+
+def test_an_existing_bag_leaves_no_new_report_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "bag").mkdir()
+    out = tmp_path / "new" / "report"
+    assert (
+        main(["sim", "--duration", "0.25", "--out", str(out), "--bag", str(tmp_path / "bag")]) == 2
+    )
+    assert "exists already; not overwriting" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()

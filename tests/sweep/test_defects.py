@@ -85,6 +85,42 @@ def test_ctrl_c_on_a_dask_sweep_prints_no_traceback(tmp_path: Path) -> None:
     assert 2 <= len(load_results(out)) < 20
 
 
+def test_sigterm_on_a_dask_sweep_keeps_what_finished(tmp_path: Path) -> None:
+    """SIGTERM to the client (``kill``, ``timeout``, Slurm) mid-sweep ends it as Ctrl-C does:
+    the finished episodes kept, a word said, exit 130; it had died silently (-15)."""
+    out = tmp_path / "s"
+    args = ["sweep", "--scenarios", "doorway", "--seeds", "0-19", "--duration", "60",
+            "--episode-fn", SYNTH, "--set", "synthetic.sleep_s=0.5", "--out", str(out),
+            "--workers", "1", "--no-progress"]  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "focusnav", *args],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    parts = out / "results.parquet"
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline:
+            if parts.is_dir() and len(list(parts.glob("part-*.parquet"))) >= 2:
+                break
+            if proc.poll() is not None:
+                pytest.fail(f"sweep ended early: {proc.communicate()[1]}")
+            time.sleep(0.05)
+        else:
+            pytest.fail("sweep wrote no results within 120 s")
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "focusnav: interrupted" in err, err
+    assert 2 <= len(load_results(out)) < 20
+
+
 # ------------------------------------------------------------ 2. file scenario keys
 SCENARIO = """name = "mine"
 duration_s = 120.0

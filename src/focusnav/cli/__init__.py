@@ -11,8 +11,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 from collections.abc import Sequence
+from typing import Any
 
 from focusnav._util import FocusnavError
 
@@ -93,6 +96,20 @@ def _unrecognised(extra: list[str], parser: argparse.ArgumentParser) -> str:
     )
 
 
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def _sigterm_as_interrupt() -> Any:
+    """SIGTERM (``kill``, ``timeout``, systemd, Slurm) ends a command as Ctrl-C does: what
+    finished is kept and the command says so (exit 130), instead of dying mid-write. ``sim``
+    and ``live`` set their own handler for their loops. Returns the previous handler (None
+    off the main thread, where Python cannot set one)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _raise_interrupt)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     _ARGV[:] = list(sys.argv[1:] if argv is None else argv)
@@ -110,6 +127,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help(sys.stderr)
         return 2
+    previous = _sigterm_as_interrupt()
     try:
         return int(args.func(args))
     except FocusnavError as exc:
@@ -124,6 +142,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

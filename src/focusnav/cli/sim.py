@@ -120,6 +120,40 @@ def _terminate(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
+def _hold_signals() -> tuple[list[bool], dict[Any, Any]] | None:
+    """Note Ctrl-C and SIGTERM instead of acting on them, until :func:`_release_signals`
+    (on the main thread, where Python runs its signal handlers)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    came: list[bool] = []
+    previous = {
+        s: signal.signal(s, lambda signum, frame: came.append(True))
+        for s in (signal.SIGINT, signal.SIGTERM)
+    }
+    return came, previous
+
+
+def _release_signals(held: tuple[list[bool], dict[Any, Any]] | None) -> bool:
+    """Restore the handlers; True if Ctrl-C or SIGTERM came while they were held."""
+    if held is None:
+        return False
+    came, previous = held
+    for s, handler in previous.items():
+        signal.signal(s, handler)
+    return bool(came)
+
+
+def _remove_empty(made: list[Path]) -> None:
+    """Remove the folders this run made (deepest first), as long as they are empty."""
+    for d in made:
+        try:
+            d.rmdir()
+        except OSError:
+            break
+
+
 def _seconds(t: float) -> str:
     """Seconds for the summary line: up to two decimals below 10 s (``0.5 s``, ``0.25 s``),
     whole above."""
@@ -160,7 +194,11 @@ def run(args: argparse.Namespace) -> int:
     if args.bag:
         from focusnav.io.bags import SimBagRecorder
 
-        recorder = kw["recorder"] = SimBagRecorder(args.bag).open()  # fails early if OUT exists
+        try:
+            recorder = kw["recorder"] = SimBagRecorder(args.bag).open()  # fails if OUT exists
+        except FocusnavError:
+            _remove_empty(made)  # the report folder this run made is left empty: remove it
+            raise
     previous = signal.signal(signal.SIGTERM, _terminate)  # SIGTERM too keeps the run so far
     try:
         result = simulate(
@@ -181,11 +219,7 @@ def run(args: argparse.Namespace) -> int:
             if recorder.cycles == 0:
                 shutil.rmtree(args.bag, ignore_errors=True)
             recorder = None
-        for d in made:  # deepest first; only empty folders
-            try:
-                d.rmdir()
-            except OSError:
-                break
+        _remove_empty(made)
         raise
     finally:
         signal.signal(signal.SIGTERM, previous)
@@ -194,10 +228,13 @@ def run(args: argparse.Namespace) -> int:
             print(f"bag: {args.bag}/ ({recorder.cycles} cycles)", file=sys.stderr)
     files: dict[str, Path] = {}
     write_error: OSError | None = None
+    held = _hold_signals()  # a report half written would mix this run's files with another's
     try:
         files = write_report(result, out, movie=not args.no_movie)
     except OSError as exc:  # the folder changed under the run: keep the metrics anyway
         write_error = exc
+    finally:
+        stopped = _release_signals(held)
     m = result.metrics
     if args.json:
         print(json.dumps(m, indent=2))
@@ -224,6 +261,13 @@ def run(args: argparse.Namespace) -> int:
         f"report: {files['metrics'].parent}/ ({', '.join(p.name for p in files.values())})",
         file=sys.stderr,
     )
+    if stopped and m.get("end_reason") != "interrupted":
+        print(
+            "focusnav: interrupted while the report was written; the run and its report are "
+            "complete",
+            file=sys.stderr,
+        )
+        return 130
     if m.get("end_reason") == "interrupted":
         print(
             f"focusnav: interrupted after {_seconds(m['simulated_time_s'])} s simulated; the "

@@ -23,7 +23,8 @@ The sweep can also come from a TOML file with the same content (scenarios, seeds
 duration_s, [set] table, optional episode_fn, out, workers); options given on the
 command line override the file's.
 
-Exit code: 0 all episodes ok, 1 some episode failed, 2 bad input."""
+Exit code: 0 all episodes ok, 1 some episode failed, 2 bad input, 130 interrupted (Ctrl-C or
+SIGTERM: the finished episodes are kept; run the same sweep again to resume)."""
 
 EPILOG = """\
 examples:
