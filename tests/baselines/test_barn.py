@@ -246,6 +246,20 @@ def test_cli_barn_out_saves_each_world_and_resumes(
     assert "already finished" not in cap.err
     assert json.loads(cap.out)["worlds"][0]["distance_m"] > 0
 
+    # another dataset's world 0 (one cell changed): not taken for this one's
+    import shutil
+
+    other = tmp_path / "other"
+    shutil.copytree(DATA, other)
+    grid = np.load(other / "grid_files" / "grid_0.npy")
+    grid[tuple(np.argwhere(grid == 1)[0])] = 0  # one obstacle fewer: the path stays free
+    np.save(other / "grid_files" / "grid_0.npy", grid)
+    again_argv = [*argv[:-2], "--seed", "5", "--out", str(out)]
+    again_argv[again_argv.index(str(DATA))] = str(other)
+    assert main(again_argv) == 0
+    cap = capsys.readouterr()
+    assert "1 of 2 worlds already finished" in cap.err  # world 1 is the same; world 0 is not
+
 
 def test_summary_merges_results_of_separate_runs() -> None:
     def row(status: str, score: float, t: float) -> dict[str, object]:

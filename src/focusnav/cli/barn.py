@@ -15,6 +15,7 @@ loses at most the world it was in.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -22,6 +23,8 @@ import re
 import sys
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from focusnav._util import ConfigError, InputError, check_out_dir
 
@@ -148,13 +151,27 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def _finished(path: Path, settings: dict[str, Any]) -> dict[str, Any] | None:
-    """A world's stored result, if it was run with the same settings (else ``None``)."""
+def _world_sha256(w: Any) -> str:
+    """The world's content (its grid and reference path): a resume must not take a result of
+    another dataset's world of the same number."""
+    h = hashlib.sha256()
+    for a in (w.grid, w.path):
+        arr = np.ascontiguousarray(a, dtype=np.int64)
+        h.update(str(arr.shape).encode())
+        h.update(arr.data)
+    return h.hexdigest()
+
+
+def _finished(path: Path, settings: dict[str, Any], world_sha256: str) -> dict[str, Any] | None:
+    """A world's stored result, if it was run with the same settings on the same world
+    (else ``None``)."""
     try:
         stored = json.loads(path.read_text())
     except (OSError, ValueError):
         return None  # missing or unreadable: run the world again
     if not isinstance(stored, dict) or stored.get("settings") != settings:
+        return None
+    if stored.get("world_sha256") != world_sha256:
         return None
     row = stored.get("result")
     return row if isinstance(row, dict) else None
@@ -194,7 +211,9 @@ def run(args: argparse.Namespace) -> int:
         check_out_dir(out_dir, what="--out")
         check_out_dir(out_dir / "worlds", what="--out")
         for w in worlds:
-            row = _finished(out_dir / "worlds" / f"world_{w.index}.json", settings)
+            row = _finished(
+                out_dir / "worlds" / f"world_{w.index}.json", settings, _world_sha256(w)
+            )
             if row is not None:
                 done_rows[w.index] = row
         if done_rows:
@@ -242,7 +261,11 @@ def run(args: argparse.Namespace) -> int:
                 r.pop("trajectory", None)
                 _write_atomic(
                     out_dir / "worlds" / f"world_{w.index}.json",
-                    json.dumps({"settings": settings, "result": r}, indent=2) + "\n",
+                    json.dumps(
+                        {"settings": settings, "world_sha256": _world_sha256(w), "result": r},
+                        indent=2,
+                    )
+                    + "\n",
                 )
             rows.append(r)
             if out_dir is not None:  # the summary so far, in case the run is cut short
