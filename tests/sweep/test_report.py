@@ -358,3 +358,19 @@ def test_pictures_only_pictures_an_interrupted_run_once(
     capsys.readouterr()
     assert main([*args, "--report-only"]) == 2
     assert "not allowed with" in capsys.readouterr().err
+
+
+def test_the_pictures_manifest_is_strict_json_written_whole(tmp_path: Path) -> None:
+    """pictures.json had NaN for a missing coordinate (strict parsers refuse it); it is
+    written after each picture, through a temporary file renamed over it."""
+    import numpy as np
+
+    from focusnav.sweep._reproduce import _write_manifest
+
+    path = tmp_path / "pictures.json"
+    _write_manifest(path, [{"x": float("nan"), "y": np.float64(2.5), "png": "a.png",
+                            "cycles": [{"t": np.inf}]}])  # fmt: skip
+    text = path.read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    assert json.loads(text) == [{"x": None, "y": 2.5, "png": "a.png", "cycles": [{"t": None}]}]
+    assert not (tmp_path / "pictures.json.tmp").exists()

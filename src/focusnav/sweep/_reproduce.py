@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import subprocess
 import time
 import zlib
@@ -244,10 +245,14 @@ def reproduce(
             df = select_episodes(load_results(outp), episode_s, overrides, sens_keys)
             if pictures > 0 and fn == DEFAULT_EPISODE_FN:
                 pics = _make_pictures(
-                    df, outp, client=client, per_claim=pictures, made=pics, progress=progress
+                    df,
+                    outp,
+                    client=client,
+                    per_claim=pictures,
+                    made=pics,
+                    progress=progress,
+                    manifest=manifest,
                 )
-                if pics:
-                    manifest.write_text(json.dumps(pics, indent=1, default=_plain) + "\n")
     hours_cmd = f"--hours {hours:g} " if hours is not None else "--report-only "
     header: dict[str, Any] = {
         "command": command or f"focusnav reproduce {hours_cmd}--out {out}",
@@ -395,11 +400,14 @@ def _make_pictures(
     per_claim: int,
     made: Sequence[Mapping[str, Any]] = (),
     progress: bool = False,
+    manifest: Path | None = None,
 ) -> list[dict[str, Any]]:
     """Replay and picture the failures :func:`picture_requests` asks for.
 
     A request already in ``made`` (the manifest of an earlier call) whose PNG is on disk
     is taken from there, not replayed again. ``progress``: a bar on stderr over the replays.
+    ``manifest``: the file the pictures made so far are written to after each one (so that
+    a run stopped among them keeps them for ``--pictures-only``).
     """
     from focusnav.sweep._experiments import EXPERIMENTS
     from focusnav.sweep._replay import replay_strip
@@ -425,26 +433,55 @@ def _make_pictures(
         rel = f"pictures/{name}.png"
         kwargs: dict[str, Any] = {"kind": kind, "cycles": 3}
         jobs.append((i, r, rel, (r["scenario"], r["seed"], params, r["t"], str(out / rel)), kwargs))
-    results: list[Any] = []
-    with progress_bar(len(jobs), desc="pictures", unit="replay", enabled=progress) as bar:
-        if client is None:
-            for *_, args, kwargs in jobs:
-                try:
-                    results.append(replay_strip(*args, **kwargs))
-                except Exception as exc:  # a picture must not sink the report
-                    results.append(exc)
-                bar.update(1)
-        else:
-            futs = [client.submit(replay_strip, *a, **kw, pure=False) for *_, a, kw in jobs]
-            for f in futs:
-                try:
-                    results.append(f.result())
-                except Exception as exc:
-                    results.append(exc)
-                bar.update(1)
-    for (i, r, rel, _, _), res in zip(jobs, results, strict=True):
+
+    def record(job: tuple[Any, ...], res: Any) -> None:
+        i, r, rel = job[:3]
         if isinstance(res, BaseException):
             pics[i] = {**r, "png": None, "error": f"{type(res).__name__}: {res}"}
         else:
             pics[i] = {**r, **res, "png": rel}
-    return [p for p in pics if p is not None]
+        if manifest is not None:
+            _write_manifest(manifest, [p for p in pics if p is not None])
+
+    with progress_bar(len(jobs), desc="pictures", unit="replay", enabled=progress) as bar:
+        if client is None:
+            for job in jobs:
+                *_, args, kwargs = job
+                try:
+                    res: Any = replay_strip(*args, **kwargs)
+                except Exception as exc:  # a picture must not sink the report
+                    res = exc
+                record(job, res)
+                bar.update(1)
+        else:
+            futs = [client.submit(replay_strip, *a, **kw, pure=False) for *_, a, kw in jobs]
+            for job, f in zip(jobs, futs, strict=True):
+                try:
+                    res = f.result()
+                except Exception as exc:
+                    res = exc
+                record(job, res)
+                bar.update(1)
+    done_pics = [p for p in pics if p is not None]
+    if manifest is not None and done_pics and not jobs:
+        _write_manifest(manifest, done_pics)
+    return done_pics
+
+
+def _write_manifest(path: Path, pics: list[dict[str, Any]]) -> None:
+    """``pictures.json``, written whole (a temporary file renamed over it); a coordinate
+    that is not a number is null, not NaN (strict JSON)."""
+
+    def finite(v: Any) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: finite(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [finite(x) for x in v]
+        return v
+
+    plain = json.loads(json.dumps(pics, default=_plain))
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(finite(plain), indent=1, allow_nan=False) + "\n")
+    os.replace(tmp, path)
