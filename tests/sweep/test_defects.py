@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -46,8 +47,9 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def test_ctrl_c_on_a_dask_sweep_prints_no_traceback(tmp_path: Path) -> None:
-    """SIGINT to the whole process group (what Ctrl-C does) mid-sweep."""
+def _stop_a_sweep_midway(tmp_path: Path, stop: Callable[[subprocess.Popen[str]], None]) -> str:
+    """Run a 20-episode sweep on a local worker, ``stop`` it once two episodes are stored;
+    its stderr. The finished episodes must be kept, and it must say it was interrupted."""
     out = tmp_path / "s"
     args = ["sweep", "--scenarios", "doorway", "--seeds", "0-19", "--duration", "60",
             "--episode-fn", SYNTH, "--set", "synthetic.sleep_s=0.5", "--out", str(out),
@@ -73,44 +75,7 @@ def test_ctrl_c_on_a_dask_sweep_prints_no_traceback(tmp_path: Path) -> None:
             time.sleep(0.05)
         else:
             pytest.fail("sweep wrote no results within 120 s")
-        os.killpg(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    assert proc.returncode == 130, err
-    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
-    assert "focusnav: interrupted" in err
-    assert 2 <= len(load_results(out)) < 20
-
-
-def test_sigterm_on_a_dask_sweep_keeps_what_finished(tmp_path: Path) -> None:
-    """SIGTERM to the client (``kill``, ``timeout``, Slurm) mid-sweep ends it as Ctrl-C does:
-    the finished episodes kept, a word said, exit 130; it had died silently (-15)."""
-    out = tmp_path / "s"
-    args = ["sweep", "--scenarios", "doorway", "--seeds", "0-19", "--duration", "60",
-            "--episode-fn", SYNTH, "--set", "synthetic.sleep_s=0.5", "--out", str(out),
-            "--workers", "1", "--no-progress"]  # fmt: skip
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "focusnav", *args],
-        start_new_session=True,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    parts = out / "results.parquet"
-    deadline = time.monotonic() + 120
-    try:
-        while time.monotonic() < deadline:
-            if parts.is_dir() and len(list(parts.glob("part-*.parquet"))) >= 2:
-                break
-            if proc.poll() is not None:
-                pytest.fail(f"sweep ended early: {proc.communicate()[1]}")
-            time.sleep(0.05)
-        else:
-            pytest.fail("sweep wrote no results within 120 s")
-        proc.send_signal(signal.SIGTERM)
+        stop(proc)
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
@@ -119,6 +84,19 @@ def test_sigterm_on_a_dask_sweep_keeps_what_finished(tmp_path: Path) -> None:
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "focusnav: interrupted" in err, err
     assert 2 <= len(load_results(out)) < 20
+    return err
+
+
+def test_ctrl_c_on_a_dask_sweep_prints_no_traceback(tmp_path: Path) -> None:
+    """SIGINT to the whole process group (what Ctrl-C does) mid-sweep."""
+    err = _stop_a_sweep_midway(tmp_path, lambda proc: os.killpg(proc.pid, signal.SIGINT))
+    assert "KeyboardInterrupt" not in err, err
+
+
+def test_sigterm_on_a_dask_sweep_keeps_what_finished(tmp_path: Path) -> None:
+    """SIGTERM to the client (``kill``, ``timeout``, Slurm) mid-sweep ends it as Ctrl-C does:
+    the finished episodes kept, a word said, exit 130; it had died silently (-15)."""
+    _stop_a_sweep_midway(tmp_path, lambda proc: proc.send_signal(signal.SIGTERM))
 
 
 # ------------------------------------------------------------ 2. file scenario keys
