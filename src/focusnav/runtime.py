@@ -120,9 +120,10 @@ class Pipeline:
                 "monitor: built for another rig than the pipeline's (its close band and its "
                 "floor self-test's labels follow that rig); build it with rig= the pipeline's"
             )
-        # the robot must be able to stop inside this rig's close band (the monitor checked
-        # its own rig, or none)
-        monitor.config.check_stopping(rig)
+        if monitor.rig is None:
+            # the robot must be able to stop inside this rig's close band (a monitor built
+            # with a rig has checked it)
+            monitor.config.check_stopping(rig)
         self.monitor = monitor
         from focusnav import PaperController
 

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import shutil
 import signal
 import sys
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -116,33 +119,23 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def _terminate(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
-
-
-def _hold_signals() -> tuple[list[bool], dict[Any, Any]] | None:
-    """Note Ctrl-C and SIGTERM instead of acting on them, until :func:`_release_signals`
-    (on the main thread, where Python runs its signal handlers)."""
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        return None
+@contextlib.contextmanager
+def _signals_held() -> Iterator[list[bool]]:
+    """Note Ctrl-C and SIGTERM in the yielded list instead of acting on them while the
+    block runs (on the main thread, where Python runs its signal handlers)."""
     came: list[bool] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield came
+        return
     previous = {
         s: signal.signal(s, lambda signum, frame: came.append(True))
         for s in (signal.SIGINT, signal.SIGTERM)
     }
-    return came, previous
-
-
-def _release_signals(held: tuple[list[bool], dict[Any, Any]] | None) -> bool:
-    """Restore the handlers; True if Ctrl-C or SIGTERM came while they were held."""
-    if held is None:
-        return False
-    came, previous = held
-    for s, handler in previous.items():
-        signal.signal(s, handler)
-    return bool(came)
+    try:
+        yield came
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def _remove_empty(made: list[Path]) -> None:
@@ -199,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
         except FocusnavError:
             _remove_empty(made)  # the report folder this run made is left empty: remove it
             raise
-    previous = signal.signal(signal.SIGTERM, _terminate)  # SIGTERM too keeps the run so far
+    # SIGTERM, as Ctrl-C, keeps the run so far (focusnav.cli.main makes it a KeyboardInterrupt)
     try:
         result = simulate(
             scenario,
@@ -222,19 +215,17 @@ def run(args: argparse.Namespace) -> int:
         _remove_empty(made)
         raise
     finally:
-        signal.signal(signal.SIGTERM, previous)
         if recorder is not None:
             recorder.close()
             print(f"bag: {args.bag}/ ({recorder.cycles} cycles)", file=sys.stderr)
     files: dict[str, Path] = {}
     write_error: OSError | None = None
-    held = _hold_signals()  # a report half written would mix this run's files with another's
-    try:
-        files = write_report(result, out, movie=not args.no_movie)
-    except OSError as exc:  # the folder changed under the run: keep the metrics anyway
-        write_error = exc
-    finally:
-        stopped = _release_signals(held)
+    # a report half written would mix this run's files with another's: signals wait
+    with _signals_held() as stopped:
+        try:
+            files = write_report(result, out, movie=not args.no_movie)
+        except OSError as exc:  # the folder changed under the run: keep the metrics anyway
+            write_error = exc
     m = result.metrics
     if args.json:
         print(json.dumps(m, indent=2))

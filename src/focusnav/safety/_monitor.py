@@ -761,12 +761,7 @@ class SafetyMonitor:
             # a fresh stack whose depth map was never judged (perception gave none, or
             # check_depth was not called): nothing says the way is clear
             state = "obstacle_stop"
-            if not self._stop_active:
-                ev = SafetyEvent(t, "obstacle_stop", "a fresh stack but no depth map judged")
-                self._cycle_events.append(ev)
-                self._log.append(ev)
-            self._stop_active, self._clean = True, 0
-            self._speed_window.clear()
+            self._obstacle_stop(t, "a fresh stack but no depth map judged")
             cmd = Command(0.0, 0.0, "no_depth")
         elif not (self._fresh and self._judged):
             # No usable stack this cycle, inside the timeout: hold the last safe command (the
@@ -778,12 +773,7 @@ class SafetyMonitor:
                 cmd = self._last_cmd
         elif self._obstacle_why is not None:
             state = "obstacle_stop"
-            if not self._stop_active:
-                ev = SafetyEvent(t, "obstacle_stop", self._obstacle_why)
-                self._cycle_events.append(ev)
-                self._log.append(ev)
-            self._stop_active, self._clean = True, 0
-            self._speed_window.clear()
+            self._obstacle_stop(t, self._obstacle_why)
             omega = clamped.omega if (clamped is not None and cfg.obstacle_stop_turn) else 0.0
             cmd = Command(0.0, omega, "obstacle_stop")
         elif self._stop_active and self._clean + 1 < cfg.resume_cycles:
@@ -808,6 +798,15 @@ class SafetyMonitor:
         self._fresh = False
         self._judged = False
         return Decision(cmd, state, events)
+
+    def _obstacle_stop(self, t: float, why: str) -> None:
+        """Enter (or stay in) an obstacle stop; its event is logged when it starts."""
+        if not self._stop_active:
+            ev = SafetyEvent(t, "obstacle_stop", why)
+            self._cycle_events.append(ev)
+            self._log.append(ev)
+        self._stop_active, self._clean = True, 0
+        self._speed_window.clear()
 
 
 def _frame_digest(frame: NDArray[Any]) -> bytes:
