@@ -931,9 +931,7 @@ def _composite_banded(
             filt_box = _grow(sbox, pad + 1, h, w)
             # colour and coverage in one two-channel filter (the same per-channel result)
             pair = _pair(c, a, win, filt_box)
-            cab = np.ascontiguousarray(
-                _filter_reduced(pair, float(blur[k])) if reduced else _filter(pair, kern)
-            )
+            cab = np.ascontiguousarray(_filter_layer(pair, float(blur[k])))
             _over(acc_c, acc_a, out_box, cab, (out_box[0] - filt_box[0], out_box[2] - filt_box[2]))
             continue
         # apart pieces of the layer (a floor band and a post, scattered legs): the layer's
