@@ -1,12 +1,12 @@
 """A/B: a scenario run in closed loop with each disocclusion-fill occlusion mode.
 
-The renderer's default fill (``fill_occlusion="over"``, which every shipped figure was made
-with) lets the hidden surface show through a near surface that spans many layers (see the
-README, "Known defect"); ``"summed"`` does not. This runs the same scenario, seed and
-duration with each mode (the default renderer otherwise: sensor model of the scenario, all
-cameras) and prints one JSON object per mode with its metrics, the frames' hash and the
-wall time. For deciding when to make ``"summed"`` the default (it changes the frames of
-every scenario, so the experiments must be run again with it).
+The renderer's default fill, ``fill_occlusion="summed"``, hides the fill's hidden surface
+where the nearer layers' coverages add up to the pixel; ``"over"`` (the default until
+2026-12-21, which the README's older tables were made with) lets it show through a near
+surface that spans many layers (see the README, "The disocclusion fill"). This runs the
+same scenario, seed and duration with each mode (the scenario's renderer otherwise: its
+sensor model, all cameras) and prints one JSON object per mode with its metrics, the
+frames' hash and the wall time.
 
 Usage::
 

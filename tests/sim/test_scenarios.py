@@ -187,3 +187,58 @@ def test_controller_table_in_a_scenario_file(tmp_path: Path) -> None:
 def test_bad_controller_options_are_named(key: str, value: object, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         load_scenario("lecture-room", overrides={key: value})
+
+
+# ------------------------------------------------------------ the [render] table
+def test_render_options_reach_the_simulators_renderer(tmp_path: Path) -> None:
+    from focusnav.sim.run import _build_renderer
+
+    default = load_scenario("lecture-room")
+    assert default.render == {}
+    assert _build_renderer(default).fill_occlusion == "summed"
+    sc = load_scenario(
+        "lecture-room", overrides={"render.fill_occlusion": "over", "render.step_px": 0.75}
+    )
+    assert sc.render == {"fill_occlusion": "over", "step_px": 0.75}
+    r = _build_renderer(sc)
+    assert (r.fill_occlusion, r.step_px) == ("over", 0.75)
+    f = tmp_path / "mine.toml"
+    f.write_text(
+        "name = 'mine'\n[render]\nfill = false\n"
+        "[world]\nbounds = [-2, -2, 2, 2]\n[[world.floors]]\nrect = [-2, -2, 2, 2]\n"
+    )
+    assert _build_renderer(load_scenario(f)).fill is False
+
+
+def test_the_render_option_changes_the_frames() -> None:
+    from focusnav.sim import simulate
+
+    a = simulate("lecture-room", duration_s=0.5, seed=0, movie_frames=0)
+    b = simulate(
+        "lecture-room",
+        duration_s=0.5,
+        seed=0,
+        overrides={"render.fill": False},
+        movie_frames=0,
+    )
+    assert a.frames_sha256 != b.frames_sha256
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("render.fill_oclusion", "over", r"render\.fill_oclusion: .*did you mean 'fill_occlusion'"),
+        ("render.fill_occlusion", "under", r"render: fill_occlusion: expected one of"),
+        ("render.fill_occlusion", 1, r"render\.fill_occlusion: expected str, got 1"),
+        ("render.fill", "yes", r"render\.fill: expected true or false, got 'yes'"),
+        ("render.margin_px", True, r"render\.margin_px: expected int, got True"),
+        ("render.step_px", -1, r"render: step_px: expected a positive number"),
+        ("render.step_px", "1", r"render\.step_px: expected a number, got '1'"),
+        ("render.threads", 2, r"render\.threads: 'threads' does not change the images"),
+        ("render.fill.x", 1, r"expected render\.NAME"),
+        ("rendr.fill", True, r"unknown section 'rendr'; did you mean 'render'"),
+    ],
+)
+def test_bad_render_options_are_named(key: str, value: object, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_scenario("lecture-room", overrides={key: value})

@@ -189,7 +189,7 @@ def _build_renderer(scenario: Scenario) -> Any:
         sensor = SensorModel(**scenario.sensor)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{scenario.source}: sensor: {exc}") from None
-    return Renderer(scenario.rig, sensor=sensor)
+    return Renderer(scenario.rig, sensor=sensor, **getattr(scenario, "render", {}))
 
 
 def simulate(

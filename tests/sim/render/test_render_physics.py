@@ -104,11 +104,12 @@ def _slanted_wall_scene() -> Scene:
     return Scene((floor, wall, *posts))
 
 
-def _inside_the_wall(fill: bool, occlusion: str = "over") -> list[tuple[float, float]]:
+def _inside_the_wall(fill: bool, occlusion: str | None = None) -> list[tuple[float, float]]:
     """(RMS error, sharpness ratio) against the reference, per camera, of a crop ~0.2 m away
-    on the wall, well inside its outline."""
+    on the wall, well inside its outline (``occlusion`` None: the renderer's default)."""
     rig, scene = Rig(), _slanted_wall_scene()
-    renderer = Renderer(rig, fill=fill, fill_occlusion=occlusion)
+    opts = {} if occlusion is None else {"fill_occlusion": occlusion}
+    renderer = Renderer(rig, fill=fill, **opts)
     res = renderer.render(scene, (0, 0, 0), rng=np.random.default_rng(0))
     rows, cols = (200, 232), (300, 340)
     out = []
@@ -128,23 +129,20 @@ def test_a_near_slanted_surface_without_the_fill_matches_the_reference() -> None
         assert rms < 0.010 and ratio == pytest.approx(1.0, abs=0.12)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known defect: the disocclusion fill shows the hidden posts and carpet through a "
-    "near surface that spans many layers (the layers of one surface, composited 'over' each "
-    "other, cover less than the surface; the hidden layer behind them fills the rest). "
-    "Measured RMS 0.03-0.05 and up to 2.2x the reference's sharpness; fill_occlusion='summed' "
-    "mends it (the test after this one) but is not the default yet: see the README",
-)
 def test_a_near_slanted_surface_hides_what_is_behind_it() -> None:
+    """The default fill (``"summed"``) keeps the posts and carpet behind the wall hidden
+    (measured: RMS 0.005-0.007, sharpness within 8 %)."""
     for rms, ratio in _inside_the_wall(fill=True):
         assert rms < 0.010 and ratio == pytest.approx(1.0, abs=0.12)
 
 
-def test_the_summed_fill_hides_what_is_behind_a_near_slanted_surface() -> None:
-    """``fill_occlusion="summed"`` (measured: RMS 0.005-0.007, sharpness within 8 %)."""
-    for rms, ratio in _inside_the_wall(fill=True, occlusion="summed"):
-        assert rms < 0.010 and ratio == pytest.approx(1.0, abs=0.12)
+def test_the_over_fill_lets_a_near_slanted_surface_turn_see_through() -> None:
+    """Why ``"over"`` is no longer the default: the layers of one surface, composited over
+    each other, cover less than the surface, and the hidden layer behind fills the rest
+    (measured: RMS 0.03-0.05, up to 2.2x the reference's sharpness)."""
+    got = _inside_the_wall(fill=True, occlusion="over")
+    assert max(rms for rms, _ in got) > 0.02
+    assert max(ratio for _, ratio in got) > 1.5
 
 
 def test_far_floor_texture_does_not_alias() -> None:

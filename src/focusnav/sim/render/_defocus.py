@@ -398,7 +398,7 @@ def _composite(
     base_sigma_px: float,
     fill: bool,
     hidden: tuple[F32, F64] | None,
-    fill_occlusion: str = "over",
+    fill_occlusion: str = "summed",
 ) -> F32:
     """The straightforward layered defocus: every per-layer step over the whole frame."""
     _check_occlusion(fill_occlusion)
@@ -788,7 +788,7 @@ def _composite_banded(
     base_sigma_px: float,
     fill: bool,
     hidden: tuple[F32, F64] | None,
-    fill_occlusion: str = "over",
+    fill_occlusion: str = "summed",
 ) -> F32:
     """:func:`_composite` with every per-layer step on the layer's own window.
 
@@ -1033,7 +1033,7 @@ def defocus_reference_layered(
     base_sigma_px: float = 0.5,
     fill: bool = True,
     hidden: tuple[F32, F64] | None = None,
-    fill_occlusion: str = "over",
+    fill_occlusion: str = "summed",
 ) -> F32:
     """Layered defocus, every layer filtered over the whole frame (the straightforward way).
 
@@ -1058,13 +1058,13 @@ def defocus_reference_layered(
         layers at least two steps nearer.
     fill_occlusion : {"over", "summed"}
         How the nearer layers hide the ``hidden`` surface (:data:`FILL_OCCLUSIONS`).
-        ``"over"`` (the default, which the shipped experiments used) composites it as one
-        more layer; a near surface that spans many layers (slanted, within ~0.3 m of the
-        lens) then lets it show through, because layers composited over one another cover
-        less than the surface they split (two half-covering layers cover 3/4).
-        ``"summed"`` composites it after the visible layers, front to back, where the
-        nearer layers' blurred coverages, added up, leave the pixel uncovered (tested
-        against the thin-lens reference, where ``"over"`` fails).
+        ``"summed"`` (the default) composites it after the visible layers, front to
+        back, where the nearer layers' blurred coverages, added up, leave the pixel
+        uncovered (tested against the thin-lens reference). ``"over"`` (the default
+        until the README's older tables were made) composites it as one more layer; a
+        near surface that spans many layers (slanted, within ~0.3 m of the lens) then
+        lets it show through, because layers composited over one another cover less
+        than the surface they split (two half-covering layers cover 3/4).
 
     Returns
     -------
@@ -1091,7 +1091,7 @@ def defocus(
     base_sigma_px: float = 0.5,
     fill: bool = True,
     hidden: tuple[F32, F64] | None = None,
-    fill_occlusion: str = "over",
+    fill_occlusion: str = "summed",
 ) -> F32:
     """Layered defocus, each layer filtered on its bounding box only (same result).
 

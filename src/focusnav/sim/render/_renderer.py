@@ -128,12 +128,14 @@ class Renderer:
         Gaussian for lens, pixel and analog bandwidth, applied after defocus.
     fill : bool, default True
         Disocclusion fill of hidden background before blurring.
-    fill_occlusion : {"over", "summed"}, default "over"
-        How the nearer layers hide the fill's hidden surface. ``"over"`` (what the shipped
-        scenarios' figures were made with) lets it show through a near surface that spans
-        many layers (slanted, within ~0.3 m of a lens: a known defect, see the README);
-        ``"summed"`` does not (tested against the thin-lens reference; slower where the
-        fill is used). See :func:`focusnav.sim.render._defocus.defocus`.
+    fill_occlusion : {"summed", "over"}, default "summed"
+        How the nearer layers hide the fill's hidden surface. ``"summed"`` hides it where
+        their blurred coverages, added up, cover the pixel (tested against the thin-lens
+        reference). ``"over"`` (the default before 2026-12-21, which the README's older
+        tables were made with; ``--set render.fill_occlusion=over`` brings it back) lets
+        it show through a near surface that spans many layers (slanted, within ~0.3 m of a
+        lens), so posts and floor behind a table top the robot is under show sharp.
+        See :func:`focusnav.sim.render._defocus.defocus`.
     margin_px : int, default 12
         Extra pixels ray-cast around the frame so that blur near the image border pulls
         in real scene content; beyond the margin the image is mirrored.
@@ -172,7 +174,7 @@ class Renderer:
         step_px: float = 0.5,
         base_sigma_px: float = 0.5,
         fill: bool = True,
-        fill_occlusion: str = "over",
+        fill_occlusion: str = "summed",
         margin_px: int = 12,
         defocus: str = "fast",
         backend: str = "auto",

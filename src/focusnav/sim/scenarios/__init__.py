@@ -14,6 +14,8 @@ A scenario is one TOML file::
     [safety]                    # any focusnav.safety.SafetyConfig field
     [controller]                # options of focusnav.PaperController (CONTROLLER_OPTIONS)
     steer = "each-cycle"
+    [render]                    # options of focusnav.sim.render.Renderer (RENDER_OPTIONS)
+    fill_occlusion = "summed"
     [world]                     # see focusnav.sim.world.world_from_dict
     bounds = [-1, -3, 9, 3]
     [[world.floors]]
@@ -23,7 +25,9 @@ Overrides (``focusnav sim --set KEY=VALUE``) are applied to the parsed file befo
 validated, so ``rig.height=0.70``, ``world.illuminance=0.5`` and
 ``world.obstacles[2].radius=0.3`` all work, and unknown keys get a did-you-mean.
 ``controller.steer=each-cycle`` sets an option of the paper's controller (its period and
-label count follow ``robot.cycle_s`` and the rig's cameras).
+label count follow ``robot.cycle_s`` and the rig's cameras). ``render.fill_occlusion=over``
+renders as the simulator did before the "summed" disocclusion fill became the default
+(the README's older tables name it).
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ __all__ = [
     "CONTROLLER_OPTIONS",
     "DEFAULT_SCENARIO",
     "MAX_DURATION_S",
+    "RENDER_OPTIONS",
     "Scenario",
     "apply_overrides",
     "check_duration",
@@ -78,6 +83,11 @@ CONTROLLER_OPTIONS = (
     "dropoff_far_cells",
 )
 
+#: The options of :class:`focusnav.sim.render.Renderer` a scenario's ``[render]`` table (or
+#: ``--set render.KEY=VALUE``) may set: the ones that change the images (not ``threads``,
+#: ``backend`` or ``reuse_static``, which only change how fast they are made).
+RENDER_OPTIONS = ("fill_occlusion", "step_px", "base_sigma_px", "fill", "margin_px")
+
 _SUFFIXES = ("_m", "_deg", "_px", "_m_s", "_rad_s", "_m_s2", "_rad_s2", "_s", "_dn")
 
 
@@ -103,6 +113,9 @@ class Scenario:
         Fault specs (``focusnav.sim.faults``) injected into the camera frames.
     controller : dict
         Options of ``focusnav.PaperController`` (:data:`CONTROLLER_OPTIONS`).
+    render : dict
+        Options of ``focusnav.sim.render.Renderer`` (:data:`RENDER_OPTIONS`) over its
+        defaults.
     """
 
     name: str
@@ -116,6 +129,7 @@ class Scenario:
     safety: dict[str, Any] = field(default_factory=dict)
     faults: tuple[Any, ...] = ()
     controller: dict[str, Any] = field(default_factory=dict)
+    render: dict[str, Any] = field(default_factory=dict)
 
 
 def _scenario_dir() -> Path:
@@ -425,8 +439,13 @@ def apply_overrides(
                 raise ConfigError(f"{pre}{dotted!r}: expected controller.NAME")
             if parts[1] not in CONTROLLER_OPTIONS:
                 raise ConfigError(f"{pre}{dotted}: {_unknown_option(parts[1])}")
+        elif parts[0] == "render":
+            if len(parts) != 2:
+                raise ConfigError(f"{pre}{dotted!r}: expected render.NAME")
+            if parts[1] not in RENDER_OPTIONS:
+                raise ConfigError(f"{pre}{dotted}: {_unknown_render_option(parts[1])}")
         elif parts[0] not in ("world", "name", "description", "duration_s", "safety"):
-            top = ["rig", "robot", "sensor", "world", "safety", "controller", "duration_s"]
+            top = [*_SECTIONS, "duration_s"]
             raise ConfigError(
                 f"{pre}{dotted!r}: unknown section {parts[0]!r}{did_you_mean(parts[0], top)}"
             )
@@ -515,7 +534,7 @@ def _check_rig_for_loop(rig: Rig, pre: str) -> None:
             )
 
 
-_SECTIONS = ("rig", "robot", "sensor", "world", "safety", "controller")
+_SECTIONS = ("rig", "robot", "sensor", "world", "safety", "controller", "render")
 _TOP = ("name", "description", "duration_s", *_SECTIONS, "faults")
 
 
@@ -564,6 +583,7 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario
     check_start(world, robot, source=source)
     safety, faults = _safety_and_faults(data, pre, rig)
     controller = _controller_options(data, rig, robot, pre)
+    render = _render_options(data.get("render", {}), rig, pre)
     if not world.name:
         world = _renamed(world, name)
     return Scenario(
@@ -578,6 +598,7 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario
         safety=safety,
         faults=faults,
         controller=controller,
+        render=render,
     )
 
 
@@ -695,6 +716,7 @@ def check_scenario(scenario: Any) -> None:
     _check_sensor(scenario.sensor, pre)
     _check_safety(scenario.safety, scenario.rig, pre)
     _controller_options({"controller": scenario.controller}, scenario.rig, scenario.robot, pre)
+    _render_options(scenario.render, scenario.rig, pre)
     _check_rig_for_loop(scenario.rig, pre)
     check_start(scenario.world, scenario.robot, source=f"scenario {scenario.name!r}")
 
@@ -707,6 +729,45 @@ def _unknown_option(key: str) -> str:
         f"PaperController has no option {key!r}{did_you_mean(key, CONTROLLER_OPTIONS)} "
         f"(options: {', '.join(CONTROLLER_OPTIONS)})"
     )
+
+
+def _unknown_render_option(key: str) -> str:
+    if key in ("threads", "backend", "reuse_static", "defocus"):
+        return (
+            f"{key!r} does not change the images, only how fast they are made; the simulator "
+            "chooses it (set it on a Renderer passed to focusnav.sim.simulate)"
+        )
+    return (
+        f"Renderer has no option {key!r}{did_you_mean(key, RENDER_OPTIONS)} "
+        f"(options: {', '.join(RENDER_OPTIONS)})"
+    )
+
+
+def _render_options(raw: Any, rig: Rig, pre: str) -> dict[str, Any]:
+    """The ``[render]`` table, checked by building the renderer it describes."""
+    from focusnav.sim.render import Renderer
+
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"{pre}render: expected a table, got {raw!r}")
+    for key in raw:
+        if key not in RENDER_OPTIONS:
+            raise ConfigError(f"{pre}render.{key}: {_unknown_render_option(str(key))}")
+    opts = dict(raw)
+    for key, kinds in (("fill", (bool,)), ("fill_occlusion", (str,)), ("margin_px", (int,))):
+        value = opts.get(key)
+        if key in opts and (not isinstance(value, kinds) or (key != "fill" and isinstance(value, bool))):
+            raise ConfigError(
+                f"{pre}render.{key}: expected {'true or false' if key == 'fill' else kinds[0].__name__}"
+                f", got {value!r}"
+            )
+    for key in ("step_px", "base_sigma_px"):
+        if key in opts and (isinstance(opts[key], bool) or not isinstance(opts[key], int | float)):
+            raise ConfigError(f"{pre}render.{key}: expected a number, got {opts[key]!r}")
+    try:
+        Renderer(rig, threads=1, **opts)
+    except (TypeError, ValueError) as exc:  # ConfigError is a ValueError
+        raise ConfigError(f"{pre}render: {exc}") from None
+    return opts
 
 
 def controller_kwargs(scenario: Scenario) -> dict[str, Any]:
