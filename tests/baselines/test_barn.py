@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -259,6 +260,45 @@ def test_cli_barn_out_saves_each_world_and_resumes(
     assert main(again_argv) == 0
     cap = capsys.readouterr()
     assert "1 of 2 worlds already finished" in cap.err  # world 1 is the same; world 0 is not
+
+
+def test_cli_barn_render_options_reach_dff_and_key_the_resume(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, worlds: list[barn.BarnWorld]
+) -> None:
+    """``--set render.fill_occlusion=over`` renders as the README's BARN table was made; a
+    stored world is reused only by a run with the same renderer options."""
+    out = tmp_path / "barn"
+    argv = ["barn", "--dataset", str(DATA), "--worlds", "0", "--resolution", "160x120"]
+    argv += ["--time-limit", "0.5", "--json", "--out", str(out)]
+    assert main([*argv, "--set", "render.fill_occlusion=over"]) in (0, 1)
+    capsys.readouterr()
+    stored = json.loads((out / "worlds" / "world_0.json").read_text())["settings"]
+    assert stored["render"] == {"fill_occlusion": "over"} and stored["frames_model"] == 2
+    assert main(argv) in (0, 1)  # the default renderer: world 0 runs again
+    assert "already finished" not in capsys.readouterr().err
+    assert main(argv) in (0, 1)
+    assert "1 of 1 worlds already finished" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--set", "rig.height=0.7"], r"--set rig\.height: barn takes renderer options only"),
+        (["--set", "render.fill_oclusion=over"], r"did you mean 'fill_occlusion'"),
+        (["--set", "render.fill=1"], r"--set render\.fill: expected true or false"),
+        (["--sensor", "ideal", "--set", "render.fill=false"], r"need --sensor dff"),
+    ],
+)
+def test_cli_barn_bad_render_options(
+    capsys: pytest.CaptureFixture[str], extra: list[str], message: str
+) -> None:
+    argv = ["barn", "--dataset", str(DATA), "--worlds", "0", *extra]
+    if not (DATA / "grid_files").is_dir():
+        pytest.skip("needs ../shared/data/barn")
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err), err
+    assert "Traceback" not in err
 
 
 def test_summary_merges_results_of_separate_runs() -> None:

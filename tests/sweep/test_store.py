@@ -90,3 +90,32 @@ def test_store_errors(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="bad episode key"):
         store.write({"key": "../../etc", "status": "ok"})
     assert len(load_results(tmp_path / "y")) == 0
+
+
+def test_a_store_of_an_earlier_frames_model_is_not_resumed(tmp_path: Path) -> None:
+    """Episodes stored by a simulator whose frames differ (an earlier default renderer)
+    are not mixed with today's: the resume is refused, naming the folder and the models,
+    and nothing in the store changes; a new folder runs, and stamps today's model."""
+    from focusnav.sim import FRAMES_MODEL
+    from focusnav.sweep import SweepSpec, run_sweep
+
+    spec = SweepSpec(["doorway"], [0, 1], 60.0, fn=SYNTH)
+    out = tmp_path / "old"
+    run_sweep(spec, out=out, serial=True, progress=False)
+    store = ResultStore(out)
+    assert set(store.frames_models().values()) == {FRAMES_MODEL}
+    first = min(store.keys())
+    part = store.part_path(first)
+    old = pq.read_table(part).drop_columns(["frames_model"])  # as written before 2026-12-21
+    pq.write_table(old, part)
+    assert store.frames_models()[first] == 1
+    before = {p.name: p.read_bytes() for p in store.path.iterdir()}
+    want = (
+        rf"old'.*1 of this sweep's stored episodes .*model 1; today's is {FRAMES_MODEL}.*new --out"
+    )
+    with pytest.raises(InputError, match=want):
+        run_sweep(spec, out=out, serial=True, progress=False)
+    assert {p.name: p.read_bytes() for p in store.path.iterdir()} == before
+    assert len(load_results(out)) == 2  # still readable
+    fresh = run_sweep(spec, out=tmp_path / "new", serial=True, progress=False)
+    assert fresh.ran == 2

@@ -75,6 +75,17 @@ def register(sub: Any) -> None:
         metavar="WxH",
         help="camera resolution for dff (default: the rig's 640x480)",
     )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        dest="overrides",
+        metavar="render.KEY=VALUE",
+        help=(
+            "a renderer option for dff (repeatable), as in a scenario's [render] table, e.g. "
+            "render.fill_occlusion=over (the renderer the README's BARN table was made with)"
+        ),
+    )
     p.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     p.add_argument(
         "--out",
@@ -107,6 +118,27 @@ def _rig(resolution: str | None) -> Any:
     except ConfigError as exc:
         raise ConfigError(f"--resolution {resolution}: {exc}") from None
     return rig
+
+
+def _render_options(items: list[str], sensor: str, rig: Any) -> dict[str, Any]:
+    """``--set render.KEY=VALUE`` items as Renderer options (checked as a scenario's
+    ``[render]`` table is)."""
+    from focusnav.cli.sim import parse_overrides
+    from focusnav.sim.scenarios import _render_options as check
+
+    overrides = parse_overrides(items)
+    opts: dict[str, Any] = {}
+    for key, value in overrides.items():
+        section, dot, name = key.partition(".")
+        if section != "render" or not dot or not name or "." in name:
+            raise InputError(
+                f"--set {key}: barn takes renderer options only, render.NAME=VALUE "
+                "(e.g. render.fill_occlusion=over); its worlds, rig and robot are BARN's"
+            )
+        opts[name] = value
+    if opts and sensor != "dff":
+        raise InputError(f"--set {', '.join(overrides)}: renderer options need --sensor dff")
+    return check(opts, rig, "--set ")
 
 
 def _plot(result: dict[str, Any], world: Any, path: Path) -> None:
@@ -197,15 +229,27 @@ def run(args: argparse.Namespace) -> int:
             f"--time-limit: expected a positive number of seconds, got {args.time_limit}"
         )
     rig = _rig(args.resolution)
+    render = _render_options(args.overrides, args.sensor, rig)
     robot = Nomad150()
     limit = barn.time_limit_s(robot.max_speed_m_s) if args.time_limit is None else args.time_limit
     out_dir = Path(args.out) if args.out else None
-    settings = {
+    settings: dict[str, Any] = {
         "sensor": args.sensor,
         "seed": args.seed,
         "time_limit_s": limit,
         "resolution": [rig.width_px, rig.height_px],
     }
+    sensor_options: dict[str, Any] = {}
+    if args.sensor == "dff":
+        from focusnav.sim import FRAMES_MODEL
+        from focusnav.sim.render import Renderer
+
+        renderer = Renderer(rig, **render)
+        sensor_options["renderer"] = renderer
+        # what the frames depend on: a resume takes a world's result only from the same
+        # renderer (results stored before these were recorded are run again)
+        settings["frames_model"] = FRAMES_MODEL
+        settings["render"] = {"fill_occlusion": renderer.fill_occlusion, **render}
     done_rows: dict[int, dict[str, Any]] = {}
     if out_dir is not None:
         check_out_dir(out_dir, what="--out")
@@ -251,6 +295,7 @@ def run(args: argparse.Namespace) -> int:
                 rig=rig,
                 robot=robot,
                 time_limit=limit,
+                sensor_options=sensor_options,
                 record=out_dir is not None,
                 on_step=lambda: bar.update(1),
             )

@@ -68,7 +68,7 @@ def register(subparsers: Any) -> None:
         default=[],
         metavar="KEY=VALUE",
         dest="overrides",
-        help="override a rig/robot/sensor/world/safety/controller parameter (repeatable), "
+        help="override a rig/robot/sensor/world/safety/controller/render parameter (repeatable), "
         "e.g. rig.height_m=0.70, robot.max_speed_m_s=0.2, world.illuminance=0.5",
     )
     p.add_argument(

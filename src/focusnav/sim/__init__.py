@@ -3,8 +3,8 @@
 Public names: :class:`World`, :class:`WorldBuilder` (with :class:`PersonSpec`,
 :class:`CrowdSpec`, :class:`RingSpec` and :class:`Material`), :func:`world_from_dict`,
 :class:`Nomad150`, :class:`Scenario`, :func:`load_scenario`, :func:`list_scenarios`,
-:func:`simulate`, :class:`SimResult`, :func:`write_report`. The renderer lives in
-:mod:`focusnav.sim.render`, the sensor model in :mod:`focusnav.sim.sensor`.
+:func:`simulate`, :class:`SimResult`, :func:`write_report`, :data:`FRAMES_MODEL`. The
+renderer lives in :mod:`focusnav.sim.render`, the sensor model in :mod:`focusnav.sim.sensor`.
 """
 
 from __future__ import annotations
@@ -16,7 +16,16 @@ from focusnav.sim.robot import Nomad150
 from focusnav.sim.scenarios import Scenario, list_scenarios, load_scenario
 from focusnav.sim.world import CrowdSpec, PersonSpec, RingSpec, World, WorldBuilder, world_from_dict
 
+#: The version of the frames the simulator renders by default: raised whenever a change of
+#: the default renderer changes the frames (and so the metrics) of the same scenario, seed
+#: and settings. A sweep stores it with each episode and will not resume a store of another
+#: version (that would mix two renderers' episodes in one table).
+#: 1: until 2026-12-21 (the disocclusion fill composited "over" the nearer layers).
+#: 2: the "summed" disocclusion fill (``render.fill_occlusion=over`` renders as 1 did).
+FRAMES_MODEL = 2
+
 __all__ = [
+    "FRAMES_MODEL",
     "CrowdSpec",
     "Material",
     "Nomad150",

@@ -29,7 +29,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from focusnav._util import ConfigError, FocusnavError, did_you_mean
+from focusnav._util import ConfigError, FocusnavError, InputError, did_you_mean
 from focusnav.sweep._spec import DEFAULT_EPISODE_FN, Episode, SweepSpec
 from focusnav.sweep._store import RESULTS_NAME, ResultStore, check_out_dir, record_for, require
 
@@ -350,6 +350,24 @@ def _check_workers(workers: int | None) -> None:
         raise ConfigError(f"--workers: expected an integer >= 1, got {workers!r}")
 
 
+def _refuse_other_frames(store: ResultStore, keys: set[str]) -> None:
+    """Refuse to resume a store whose episodes of this sweep another version of the
+    simulator's frames made: the table would mix two renderers' episodes."""
+    from focusnav.sim import FRAMES_MODEL
+
+    other = {k: m for k, m in store.frames_models(keys).items() if m != FRAMES_MODEL}
+    if not other:
+        return
+    models = sorted(set(other.values()))
+    raise InputError(
+        f"{str(store.out)!r}: {len(other)} of this sweep's stored episodes were made by "
+        f"an earlier simulator (frames model {', '.join(map(str, models))}; today's is "
+        f"{FRAMES_MODEL}: see focusnav.sim.FRAMES_MODEL), and a resume would mix their "
+        "frames with today's. Give a new --out (the stored results stay readable: "
+        "load_results, reproduce --report-only)"
+    )
+
+
 def run_sweep(
     specs: SweepSpec | Sequence[SweepSpec],
     *,
@@ -444,6 +462,7 @@ def run_sweep(
             file=sys.stderr,
         )
         done.discard(key)
+    _refuse_other_frames(store, seen & done)
     todo = [(ep, label) for ep, label in todo if ep.key not in done]
     skipped = total - len(todo)
 

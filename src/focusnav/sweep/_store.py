@@ -12,6 +12,8 @@ same key again replaces its part, so there are never duplicates.
 Columns of a part (one row):
 
 - ``key``, ``fn``, ``label``, ``scenario``, ``seed``, ``duration_s``, ``params_json``;
+- ``frames_model``: :data:`focusnav.sim.FRAMES_MODEL` of the simulator that ran it
+  (missing in parts written before it was recorded: model 1);
 - ``param.<name>`` for each parameter (tuples stored as JSON text);
 - ``status`` (``"ok"`` or ``"error"``), ``error``, ``traceback`` (text, empty when ok);
 - ``wall_time_s``, ``worker``, ``finished_at`` (UTC ISO 8601);
@@ -30,6 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from focusnav._util import FocusnavError, InputError, check_out_dir
+from focusnav.sim import FRAMES_MODEL
 from focusnav.sweep._spec import Episode
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -55,6 +58,7 @@ _RESERVED = {
     "finished_at",
     "metrics_json",
     "scenario_sha256",
+    "frames_model",
 }
 
 
@@ -138,6 +142,7 @@ def record_for(
         "seed": int(episode.seed),
         "duration_s": float(episode.duration_s),
         "params_json": _to_json(episode.overrides),
+        "frames_model": FRAMES_MODEL,
     }
     if episode.scenario_sha256:  # a scenario file: which content ran
         rec["scenario_sha256"] = episode.scenario_sha256
@@ -205,6 +210,28 @@ class ResultStore:
             except CorruptPartError:
                 continue
             out[key] = str(t.column("status")[0].as_py())
+        return out
+
+    def frames_models(self, keys: set[str] | None = None) -> dict[str, int]:
+        """Key -> :data:`focusnav.sim.FRAMES_MODEL` of the simulator that made each stored
+        episode (of ``keys``, default all; 1 for a part written before the models were
+        recorded); unreadable parts are left out."""
+        pq = require("pyarrow.parquet")
+        out = {}
+        for key in sorted(self.keys() if keys is None else self.keys() & keys):
+            path = self.part_path(key)
+            try:
+                names = pq.read_schema(path).names
+            except Exception:  # unreadable: corrupt() reports it
+                continue
+            if "frames_model" not in names:
+                out[key] = 1
+                continue
+            try:
+                t = _read_part(pq, path, ["frames_model"])
+            except CorruptPartError:
+                continue
+            out[key] = int(t.column("frames_model")[0].as_py())
         return out
 
     def corrupt(self, keys: set[str] | None = None) -> dict[str, str]:

@@ -753,13 +753,11 @@ def _render_options(raw: Any, rig: Rig, pre: str) -> dict[str, Any]:
         if key not in RENDER_OPTIONS:
             raise ConfigError(f"{pre}render.{key}: {_unknown_render_option(str(key))}")
     opts = dict(raw)
-    for key, kinds in (("fill", (bool,)), ("fill_occlusion", (str,)), ("margin_px", (int,))):
-        value = opts.get(key)
-        if key in opts and (not isinstance(value, kinds) or (key != "fill" and isinstance(value, bool))):
-            raise ConfigError(
-                f"{pre}render.{key}: expected {'true or false' if key == 'fill' else kinds[0].__name__}"
-                f", got {value!r}"
-            )
+    for key, kind, what in (("fill", bool, "true or false"), ("fill_occlusion", str, "str"),
+                            ("margin_px", int, "int")):  # fmt: skip
+        value = opts.get(key, kind())
+        if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
+            raise ConfigError(f"{pre}render.{key}: expected {what}, got {value!r}")
     for key in ("step_px", "base_sigma_px"):
         if key in opts and (isinstance(opts[key], bool) or not isinstance(opts[key], int | float)):
             raise ConfigError(f"{pre}render.{key}: expected a number, got {opts[key]!r}")
