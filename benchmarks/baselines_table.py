@@ -19,7 +19,9 @@ A reused source is a sweep or ``focusnav reproduce`` directory (its episodes of 
 default episode function whose parameters are exactly the ``--set`` overrides, none
 without ``--set``) or the output of ``focusnav sim --json`` / a ``metrics.json`` (which does
 not record ``--set``: used only without it). A cell is taken when the scenario, seed,
-sensor, simulated time and camera resolution match; the rest are run. For example, the
+sensor, simulated time and camera resolution match, and for ``dff`` the frames model
+(``focusnav.sim.FRAMES_MODEL``: runs of an earlier default renderer are not taken); the
+rest are run. For example, the
 Memorial Court episode of a reproduction with a crowd of 20::
 
     python benchmarks/baselines_table.py --duration 600 --sensors dff \
@@ -46,10 +48,19 @@ def _reused(paths: list[str], overrides: dict[str, Any]) -> dict[Cell, tuple[dic
 
     found: dict[Cell, tuple[dict[str, Any], str]] = {}
 
+    from focusnav.sim import FRAMES_MODEL
+
     def add(m: dict[str, Any], origin: str) -> None:
         w, h = (int(v) for v in m.get("render_size_px") or (640, 480))
         key = (str(m["scenario"]), int(m["seed"]), str(m.get("sensor", "dff")),
                float(m["simulated_time_s"]), (w, h))  # fmt: skip
+        model = m.get("frames_model", 1)  # recorded since model 2
+        if key[2] == "dff" and model != FRAMES_MODEL:
+            print(
+                f"{origin}: made by frames model {model} (today's is {FRAMES_MODEL}): not reused",
+                file=sys.stderr,
+            )
+            return
         found.setdefault(key, (m, origin))
 
     for raw in paths:

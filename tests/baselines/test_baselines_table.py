@@ -90,3 +90,31 @@ def test_a_metrics_json_is_reused_and_bad_paths_are_named(
     bad.write_text("{not json")
     assert mod.main([*argv, "--reuse", str(bad)]) == 2
     assert "bad.json: not a readable metrics JSON" in capsys.readouterr().err
+
+
+def test_a_dff_run_of_an_earlier_frames_model_is_not_reused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A ``dff`` cell made by an earlier default renderer (no ``frames_model``: model 1)
+    is run again, not mixed into today's table; today's model is taken."""
+    from focusnav.sim import FRAMES_MODEL
+
+    mod = _script()
+    fake = {
+        "scenario": "empty-floor",
+        "seed": 0,
+        "sensor": "dff",
+        "simulated_time_s": 0.5,
+        "render_size_px": [160, 120],
+        "static_collisions": 7,
+        "falls": 0,
+        "human_contacts_per_h": 0.0,
+        "mean_speed_m_s": 0.5,
+    }
+    src = tmp_path / "metrics.json"
+    src.write_text(json.dumps(fake))
+    assert mod._reused([str(src)], {}) == {}
+    assert "made by frames model 1 (today's is" in capsys.readouterr().err
+    src.write_text(json.dumps({**fake, "frames_model": FRAMES_MODEL}))
+    (cell,) = mod._reused([str(src)], {})
+    assert cell == ("empty-floor", 0, "dff", 0.5, (160, 120))

@@ -232,6 +232,9 @@ def test_reproduce_report_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixtu
     df = load_results(out)
     n_ok = int((df["status"] == "ok").sum())
     assert f"in {n_ok} episodes" in text
+    from focusnav.sim import FRAMES_MODEL
+
+    assert f"- frames model: {FRAMES_MODEL}\n" in text  # which renderer made the episodes
     # resumable: a second run does nothing new, the report is rewritten from the store
     main(args)
     again = json.loads(capsys.readouterr().out)
@@ -374,3 +377,14 @@ def test_the_pictures_manifest_is_strict_json_written_whole(tmp_path: Path) -> N
     assert "NaN" not in text and "Infinity" not in text
     assert json.loads(text) == [{"x": None, "y": 2.5, "png": "a.png", "cycles": [{"t": None}]}]
     assert not (tmp_path / "pictures.json.tmp").exists()
+
+
+def test_the_report_names_each_frames_model_of_its_episodes() -> None:
+    import pandas as pd
+
+    from focusnav.sweep._reproduce import _frames_models
+
+    assert _frames_models(pd.DataFrame({"key": ["a"]})) == "1"  # written before model 2
+    assert _frames_models(pd.DataFrame({"frames_model": [2.0, float("nan"), 2.0]})) == "1, 2"
+    assert _frames_models(pd.DataFrame({"frames_model": [2, 2]})) == "2"
+    assert _frames_models(pd.DataFrame()) == "none"

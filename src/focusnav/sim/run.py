@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from focusnav._util import ConfigError
+from focusnav.sim import FRAMES_MODEL
 from focusnav.sim.metrics import MetricsRecorder
 from focusnav.sim.people import Crowd
 from focusnav.sim.robot import RobotState, step_robot
@@ -484,6 +485,7 @@ def simulate(
         "end_reason": end_reason,
         "sim_speed_x": round(k_done * cycle / wall, 3) if wall else None,
         "render_size_px": [scenario.rig.width_px, scenario.rig.height_px],
+        "frames_model": FRAMES_MODEL,
         # a baseline sensor renders only the frames the report keeps: no frames to hash
         "frames_sha256": digest.hexdigest() if hooks.sensor is None else None,
     }

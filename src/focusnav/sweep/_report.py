@@ -517,7 +517,7 @@ def write_report(
     hours = float(ok["simulated_time_s"].sum()) / 3600.0 if len(ok) else 0.0
     L: list[str] = ["# Reproduction of Nourbakhsh et al. (1997) in simulation", ""]
     L += [f"- command: `{header.get('command', '?')}`", f"- date: {header.get('date', '?')}"]
-    for k in ("commit", "workers", "episode_s", "overrides"):
+    for k in ("commit", "frames_model", "workers", "episode_s", "overrides"):
         if k in header:
             L.append(f"- {k.replace('_', ' ')}: {header[k]}")
     wall = header.get("wall_time_s")

@@ -266,6 +266,7 @@ def reproduce(
     commit = _commit()
     if commit:
         header["commit"] = commit
+    header["frames_model"] = _frames_models(df)
     if serial:
         header["workers"] = "serial"
     elif workers is not None:
@@ -300,6 +301,17 @@ def _canon(value: Any) -> str:
     if isinstance(value, list):
         value = tuple(value)
     return json.dumps(_canonical(value))
+
+
+def _frames_models(df: Any) -> str:
+    """The frames models (:data:`focusnav.sim.FRAMES_MODEL`) the episodes were made with,
+    for the report's header: ``"2"``, or ``"1, 2"`` for a store of two renderers."""
+    if df is None or not len(df):
+        return "none"
+    if "frames_model" not in df:
+        return "1"
+    models = {1 if v != v else int(v) for v in df["frames_model"]}  # NaN: a part of model 1
+    return ", ".join(str(m) for m in sorted(models))
 
 
 def _fixed_params(row_params: Mapping[str, Any], ex: Experiment) -> dict[str, Any]:
