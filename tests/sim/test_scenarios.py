@@ -229,9 +229,9 @@ def test_the_render_option_changes_the_frames() -> None:
     [
         ("render.fill_oclusion", "over", r"render\.fill_oclusion: .*did you mean 'fill_occlusion'"),
         ("render.fill_occlusion", "under", r"render: fill_occlusion: expected one of"),
-        ("render.fill_occlusion", 1, r"render\.fill_occlusion: expected str, got 1"),
+        ("render.fill_occlusion", 1, r"render\.fill_occlusion: expected a string, got 1"),
         ("render.fill", "yes", r"render\.fill: expected true or false, got 'yes'"),
-        ("render.margin_px", True, r"render\.margin_px: expected int, got True"),
+        ("render.margin_px", True, r"render\.margin_px: expected a whole number, got True"),
         ("render.step_px", -1, r"render: step_px: expected a positive number"),
         ("render.step_px", "1", r"render\.step_px: expected a number, got '1'"),
         ("render.threads", 2, r"render\.threads: 'threads' does not change the images"),

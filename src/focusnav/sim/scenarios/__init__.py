@@ -753,8 +753,8 @@ def _render_options(raw: Any, rig: Rig, pre: str) -> dict[str, Any]:
         if key not in RENDER_OPTIONS:
             raise ConfigError(f"{pre}render.{key}: {_unknown_render_option(str(key))}")
     opts = dict(raw)
-    for key, kind, what in (("fill", bool, "true or false"), ("fill_occlusion", str, "str"),
-                            ("margin_px", int, "int")):  # fmt: skip
+    for key, kind, what in (("fill", bool, "true or false"), ("fill_occlusion", str, "a string"),
+                            ("margin_px", int, "a whole number")):  # fmt: skip
         value = opts.get(key, kind())
         if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
             raise ConfigError(f"{pre}render.{key}: expected {what}, got {value!r}")
