@@ -61,6 +61,27 @@ def test_approacher_stops_short_of_the_robot() -> None:
     assert 0.25 < gap < 0.36
 
 
+def test_an_approacher_stays_in_its_area() -> None:
+    """A robot outside the approacher's area is watched from the area's nearest point: the
+    person walks there, not out of the area (the lounge student had left the building)."""
+    area = (2.0, -1.0, 6.0, 1.0)
+    spec = PersonSpec(
+        x=5.0, y=0.0, behaviour="approach", speed_m_s=1.0, stop_gap_m=0.3, pause_s=1.0, area=area
+    )
+    c = Crowd(_world(people=[spec]), rng=np.random.default_rng(0))
+    xs, ys = [], []
+    t, dt = 0.0, 0.05
+    for _ in range(int(60.0 / dt)):
+        t += dt
+        c.step(t, dt, 0.0, 0.0, 0.0, R)  # the robot at the origin, 2 m outside the area
+        xs.append(c.people[0].x)
+        ys.append(c.people[0].y)
+    assert min(xs) >= area[0] - 1e-9 and max(xs) <= area[2] + 1e-9
+    assert min(ys) >= area[1] - 1e-9 and max(ys) <= area[3] + 1e-9
+    assert min(xs) < area[0] + 0.15  # it did come to the edge nearest the robot
+    assert max(xs) - min(xs) > 0.5  # and walked on from there (a waypoint, then back)
+
+
 def test_nobody_walks_into_the_robot() -> None:
     w = _world(
         crowds=[CrowdSpec(count=20, area=(-2, -2, 2, 2), mix=(("random_walk", 1.0), ("herd", 1.0)))]

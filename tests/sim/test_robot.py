@@ -45,6 +45,26 @@ def test_acceleration_limit_then_speed_limit() -> None:
     assert s.y == pytest.approx(0.0) and s.x > 0
 
 
+@pytest.mark.parametrize("substeps", [1, 5, 50])
+def test_stopping_and_starting_distances_are_the_ramp_formulas(substeps: int) -> None:
+    """Under the acceleration limit a stop from v covers v^2 / 2a and a start from rest
+    v^2 / 2a + v (T - v / a) by T, whatever the physics step (the area under the speed
+    ramp; the speed at the end of each step times dt came out ~10 % short at 5 steps)."""
+    robot = ROBOT.with_updates(substeps=substeps)
+    v, a = ROBOT.max_speed_m_s, ROBOT.max_accel_m_s2
+    s = RobotState(0.0, 0.0, 0.0, v=v)
+    _drive(s, 0.0, 0.0, 1.0, robot=robot)
+    assert s.v == 0.0 and s.x == pytest.approx(v * v / (2 * a), rel=1e-9)
+    s = RobotState(0.0, 0.0, 0.0)
+    _drive(s, 10.0, 0.0, 2.0, robot=robot)
+    assert s.x == pytest.approx(v * v / (2 * a) + v * (2.0 - v / a), rel=1e-9)
+    # the same for the heading: a stop from the top turn rate w turns w^2 / 2 alpha
+    w, al = ROBOT.max_omega_rad_s, ROBOT.max_alpha_rad_s2
+    s = RobotState(0.0, 0.0, 0.0, omega=w)
+    _drive(s, 0.0, 0.0, 1.0, robot=robot)
+    assert s.omega == 0.0 and s.yaw == pytest.approx(w * w / (2 * al), rel=1e-9)
+
+
 def test_turn_in_place_is_ccw_positive_and_limited() -> None:
     s = RobotState(1.0, 2.0, 0.0)
     _drive(s, 0.0, 5.0, 2.0)

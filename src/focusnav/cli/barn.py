@@ -83,7 +83,7 @@ def register(sub: Any) -> None:
         metavar="render.KEY=VALUE",
         help=(
             "a renderer option for dff (repeatable), as in a scenario's [render] table, e.g. "
-            "render.fill_occlusion=over (the renderer the README's BARN table was made with)"
+            "render.fill_occlusion=over (the disocclusion fill before 2026-12-21)"
         ),
     )
     p.add_argument("--json", action="store_true", help="print the results as JSON on stdout")

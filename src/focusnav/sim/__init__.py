@@ -16,12 +16,15 @@ from focusnav.sim.robot import Nomad150
 from focusnav.sim.scenarios import Scenario, list_scenarios, load_scenario
 from focusnav.sim.world import CrowdSpec, PersonSpec, RingSpec, World, WorldBuilder, world_from_dict
 
-#: The version of the frames the simulator renders by default: raised whenever a change of
-#: the default renderer changes the frames (and so the metrics) of the same scenario, seed
-#: and settings. A sweep stores it with each episode and will not resume a store of another
-#: version (that would mix two renderers' episodes in one table).
-#: 1: until 2026-12-21 (the disocclusion fill composited "over" the nearer layers).
-#: 2: the "summed" disocclusion fill (``render.fill_occlusion=over`` renders as 1 did).
+#: The version of the simulator's episodes: raised whenever a change of its defaults (the
+#: renderer, the robot's physics, the people) changes the frames or the metrics of the
+#: same scenario, seed and settings. Every run's metrics carry it; a sweep stores it with
+#: each episode and will not resume a store of another version (that would mix two
+#: simulators' episodes in one table).
+#: 1: until 2026-12-21 (commit 7cfbb37 and before).
+#: 2: the "summed" disocclusion fill (``render.fill_occlusion=over`` brings back the first
+#: fill, not model 1: the rest changed too), speeds integrated along their acceleration
+#: ramps, approachers kept to their area.
 FRAMES_MODEL = 2
 
 __all__ = [

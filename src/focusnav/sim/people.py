@@ -14,7 +14,8 @@ Behaviours (:data:`focusnav.sim.world.BEHAVIOURS`):
 ``static``       stands still.
 ``random_walk``  walks to random waypoints in its area, pausing 0..``pause_s`` at each.
 ``approach``     walks at the robot, stops ``stop_gap_m`` short, waits ``pause_s``, walks
-                 to a random waypoint, and comes back.
+                 to a random waypoint, and comes back; it stays in its area (a robot
+                 outside it is approached to the area's nearest point).
 ``herd``         walks alongside the robot, 0.9 m ahead and 0.5 m to one side (in view of
                  the cameras; crowd members draw their own spot, 0.6-1.8 m ahead and
                  0.5-1.3 m aside), on the side away from ``goal`` so that the robot turns
@@ -101,10 +102,15 @@ class Person:
             return self.target
         if b == "approach":
             gap = math.hypot(rx - self.x, ry - self.y) - rr - s.radius_m
-            if gap <= s.stop_gap_m + 0.02:
+            # towards the robot, but not out of its area: a robot outside it is watched
+            # from the nearest point of the area, then the walk goes on
+            x0, y0, x1, y1 = self.area
+            tx, ty = min(max(rx, x0), x1), min(max(ry, y0), y1)
+            at_edge = (tx, ty) != (rx, ry) and math.hypot(tx - self.x, ty - self.y) < 0.1
+            if gap <= s.stop_gap_m + 0.02 or at_edge:
                 self.phase, self.wait_s, self.target = "away", s.pause_s, None
                 return None
-            return (rx, ry)
+            return (tx, ty)
         # herd: walk alongside, slightly ahead, on the side away from the goal
         self.side_timer_s -= dt
         if s.goal is not None:

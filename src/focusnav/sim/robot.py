@@ -139,6 +139,13 @@ def _limit(target: float, current: float, max_abs: float, max_step: float) -> fl
     return current + min(max(t - current, -max_step), max_step)
 
 
+def _ramp_integral(start: float, end: float, max_rate: float, dt: float) -> float:
+    """Integral over ``dt`` of a speed going from ``start`` to ``end`` at ``max_rate`` (for
+    ``|end - start| / max_rate`` seconds, within ``dt`` by :func:`_limit`), then held."""
+    ramp = min(abs(end - start) / max_rate, dt)
+    return end * dt - 0.5 * (end - start) * ramp
+
+
 def _blocked(
     prims: Sequence[Primitive], x: float, y: float, base_z: float, robot: Nomad150
 ) -> list[int]:
@@ -180,13 +187,16 @@ def step_robot(
     if state.fallen:
         state.v = state.omega = 0.0
         return [], False
-    state.v = _limit(v_cmd, state.v, robot.max_speed_m_s, robot.max_accel_m_s2 * dt)
-    state.omega = _limit(omega_cmd, state.omega, robot.max_omega_rad_s, robot.max_alpha_rad_s2 * dt)
-    yaw_mid = state.yaw + 0.5 * state.omega * dt
-    dx, dy = state.v * dt * math.cos(yaw_mid), state.v * dt * math.sin(yaw_mid)
-    state.yaw = math.atan2(
-        math.sin(state.yaw + state.omega * dt), math.cos(state.yaw + state.omega * dt)
-    )
+    v0, w0 = state.v, state.omega
+    state.v = _limit(v_cmd, v0, robot.max_speed_m_s, robot.max_accel_m_s2 * dt)
+    state.omega = _limit(omega_cmd, w0, robot.max_omega_rad_s, robot.max_alpha_rad_s2 * dt)
+    # the speeds ramp at the acceleration limits, then hold: what the wheels cover is the
+    # area under that ramp (a stop from v takes v^2 / 2a, whatever dt), not v_end * dt
+    ds = _ramp_integral(v0, state.v, robot.max_accel_m_s2, dt)
+    dyaw = _ramp_integral(w0, state.omega, robot.max_alpha_rad_s2, dt)
+    yaw_mid = state.yaw + 0.5 * dyaw
+    dx, dy = ds * math.cos(yaw_mid), ds * math.sin(yaw_mid)
+    state.yaw = math.atan2(math.sin(state.yaw + dyaw), math.cos(state.yaw + dyaw))
     if dx == 0.0 and dy == 0.0:
         return [], False
     nx, ny = state.x + dx, state.y + dy

@@ -177,7 +177,7 @@ def test_summed_fill_hides_the_background_inside_a_near_surface_of_many_layers()
     outline both fills differ from no fill."""
     rad, dio, hidden = _slanted_near_surface()
     plain = defocus(rad, dio, OPTICS, base_sigma_px=0.0, fill=False)
-    over = defocus(rad, dio, OPTICS, base_sigma_px=0.0, hidden=hidden)
+    over = defocus(rad, dio, OPTICS, base_sigma_px=0.0, hidden=hidden, fill_occlusion="over")
     summed = defocus(rad, dio, OPTICS, base_sigma_px=0.0, hidden=hidden, fill_occlusion="summed")
     inside = (slice(35, 65), slice(35, 85))
     assert float(np.abs(summed - plain)[inside].max()) < 1e-5

@@ -26,8 +26,8 @@ validated, so ``rig.height=0.70``, ``world.illuminance=0.5`` and
 ``world.obstacles[2].radius=0.3`` all work, and unknown keys get a did-you-mean.
 ``controller.steer=each-cycle`` sets an option of the paper's controller (its period and
 label count follow ``robot.cycle_s`` and the rig's cameras). ``render.fill_occlusion=over``
-renders as the simulator did before the "summed" disocclusion fill became the default
-(the README's older tables name it).
+renders with the disocclusion fill the simulator had before the "summed" one became the
+default.
 """
 
 from __future__ import annotations
