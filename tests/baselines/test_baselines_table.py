@@ -62,11 +62,9 @@ def test_cells_come_from_a_sweep_and_the_rest_are_run(
     assert str(sweep_dir) in json.loads(out1.read_text())["reused_from"]["empty-floor"]["dff"]
 
 
-def test_a_metrics_json_is_reused_and_bad_paths_are_named(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    mod = _script()
-    fake = {
+def _fake_metrics(**changes: object) -> dict[str, object]:
+    """The metrics of a 7 s sonar run on the empty floor (as ``focusnav sim --json``)."""
+    return {
         "scenario": "empty-floor",
         "seed": 0,
         "sensor": "sonar",
@@ -76,7 +74,15 @@ def test_a_metrics_json_is_reused_and_bad_paths_are_named(
         "falls": 1,
         "human_contacts_per_h": 0.0,
         "mean_speed_m_s": 0.123,
+        **changes,
     }
+
+
+def test_a_metrics_json_is_reused_and_bad_paths_are_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mod = _script()
+    fake = _fake_metrics()
     src = tmp_path / "metrics.json"
     src.write_text(json.dumps(fake))
     argv = ["--duration", "7", "--sensors", "sonar", "--scenarios", "empty-floor"]
@@ -100,17 +106,7 @@ def test_a_dff_run_of_an_earlier_frames_model_is_not_reused(
     from focusnav.sim import FRAMES_MODEL
 
     mod = _script()
-    fake = {
-        "scenario": "empty-floor",
-        "seed": 0,
-        "sensor": "dff",
-        "simulated_time_s": 0.5,
-        "render_size_px": [160, 120],
-        "static_collisions": 7,
-        "falls": 0,
-        "human_contacts_per_h": 0.0,
-        "mean_speed_m_s": 0.5,
-    }
+    fake = _fake_metrics(sensor="dff", simulated_time_s=0.5, render_size_px=[160, 120])
     src = tmp_path / "metrics.json"
     src.write_text(json.dumps(fake))
     assert mod._reused([str(src)], {}) == {}

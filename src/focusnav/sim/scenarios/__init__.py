@@ -37,7 +37,7 @@ import math
 import os
 import re
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
@@ -743,16 +743,24 @@ def _unknown_render_option(key: str) -> str:
     )
 
 
+def _options_table(
+    raw: Any, section: str, known: tuple[str, ...], unknown: Callable[[str], str], pre: str
+) -> dict[str, Any]:
+    """A ``[section]`` table of options, each one of ``known`` (``unknown(key)`` says why
+    another is not)."""
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"{pre}{section}: expected a table, got {raw!r}")
+    for key in raw:
+        if key not in known:
+            raise ConfigError(f"{pre}{section}.{key}: {unknown(str(key))}")
+    return dict(raw)
+
+
 def _render_options(raw: Any, rig: Rig, pre: str) -> dict[str, Any]:
     """The ``[render]`` table, checked by building the renderer it describes."""
     from focusnav.sim.render import Renderer
 
-    if not isinstance(raw, Mapping):
-        raise ConfigError(f"{pre}render: expected a table, got {raw!r}")
-    for key in raw:
-        if key not in RENDER_OPTIONS:
-            raise ConfigError(f"{pre}render.{key}: {_unknown_render_option(str(key))}")
-    opts = dict(raw)
+    opts = _options_table(raw, "render", RENDER_OPTIONS, _unknown_render_option, pre)
     for key, kind, what in (("fill", bool, "true or false"), ("fill_occlusion", str, "a string"),
                             ("margin_px", int, "a whole number")):  # fmt: skip
         value = opts.get(key, kind())
@@ -787,12 +795,7 @@ def _controller_options(
     from focusnav import PaperController
 
     raw = data.get("controller", {})
-    if not isinstance(raw, Mapping):
-        raise ConfigError(f"{pre}controller: expected a table, got {raw!r}")
-    for key in raw:
-        if key not in CONTROLLER_OPTIONS:
-            raise ConfigError(f"{pre}controller.{key}: {_unknown_option(str(key))}")
-    opts = dict(raw)
+    opts = _options_table(raw, "controller", CONTROLLER_OPTIONS, _unknown_option, pre)
     try:
         PaperController(
             period_s=robot.cycle_s, n_labels=max(rig.n_cameras, 3), grid=rig.grid, **opts
