@@ -19,9 +19,9 @@ A reused source is a sweep or ``focusnav reproduce`` directory (its episodes of 
 default episode function whose parameters are exactly the ``--set`` overrides, none
 without ``--set``) or the output of ``focusnav sim --json`` / a ``metrics.json`` (which does
 not record ``--set``: used only without it). A cell is taken when the scenario, seed,
-sensor, simulated time and camera resolution match, and for ``dff`` the frames model
-(``focusnav.sim.FRAMES_MODEL``: runs of an earlier default renderer are not taken); the
-rest are run. For example, the
+sensor, simulated time and camera resolution match, and the frames model
+(``focusnav.sim.FRAMES_MODEL``: runs of another simulator are not taken); the rest are
+run. For example, the
 Memorial Court episode of a reproduction with a crowd of 20::
 
     python benchmarks/baselines_table.py --duration 600 --sensors dff \
@@ -47,6 +47,7 @@ def _reused(paths: list[str], overrides: dict[str, Any]) -> dict[Cell, tuple[dic
     from focusnav._util import InputError
 
     found: dict[Cell, tuple[dict[str, Any], str]] = {}
+    skipped: dict[Any, int] = {}
 
     from focusnav.sim import FRAMES_MODEL
 
@@ -55,11 +56,8 @@ def _reused(paths: list[str], overrides: dict[str, Any]) -> dict[Cell, tuple[dic
         key = (str(m["scenario"]), int(m["seed"]), str(m.get("sensor", "dff")),
                float(m["simulated_time_s"]), (w, h))  # fmt: skip
         model = m.get("frames_model", 1)  # recorded since model 2
-        if key[2] == "dff" and model != FRAMES_MODEL:
-            print(
-                f"{origin}: made by frames model {model} (today's is {FRAMES_MODEL}): not reused",
-                file=sys.stderr,
-            )
+        if model != FRAMES_MODEL:  # another renderer, robot or people: not today's runs
+            skipped[model] = skipped.get(model, 0) + 1
             return
         found.setdefault(key, (m, origin))
 
@@ -91,6 +89,13 @@ def _reused(paths: list[str], overrides: dict[str, Any]) -> dict[Cell, tuple[dic
             add(m, str(path))
         else:
             raise InputError(f"--reuse {raw}: no such file or directory")
+        for model, n in sorted(skipped.items(), key=str):
+            print(
+                f"--reuse {raw}: {n} run(s) of frames model {model} not reused (today's is "
+                f"{FRAMES_MODEL}: focusnav.sim.FRAMES_MODEL)",
+                file=sys.stderr,
+            )
+        skipped.clear()
     return found
 
 

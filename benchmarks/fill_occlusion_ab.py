@@ -17,6 +17,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -43,10 +44,15 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--modes: expected some of {', '.join(FILL_OCCLUSIONS)}, got {args.modes!r}")
     sc = load_scenario(args.scenario)
     for mode in modes:
-        renderer = Renderer(sc.rig, sensor=SensorModel(**sc.sensor), fill_occlusion=mode)
+        opts = {**sc.render, "fill_occlusion": mode}  # the scenario's other render options
+        renderer = Renderer(sc.rig, sensor=SensorModel(**sc.sensor), **opts)
         t0 = time.perf_counter()
         r = simulate(
-            sc, seed=args.seed, duration_s=args.duration, renderer=renderer, movie_frames=0
+            dataclasses.replace(sc, render={}),
+            seed=args.seed,
+            duration_s=args.duration,
+            renderer=renderer,
+            movie_frames=0,
         )
         line = {
             "scenario": sc.name,

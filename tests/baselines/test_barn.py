@@ -263,21 +263,44 @@ def test_cli_barn_out_saves_each_world_and_resumes(
 
 
 def test_cli_barn_render_options_reach_dff_and_key_the_resume(
-    capsys: pytest.CaptureFixture[str], tmp_path: Path, worlds: list[barn.BarnWorld]
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    tmp_path: Path,
+    worlds: list[barn.BarnWorld],
 ) -> None:
-    """``--set render.fill_occlusion=over`` renders as the README's BARN table was made; a
-    stored world is reused only by a run with the same renderer options."""
+    """``--set render.fill_occlusion=over`` reaches the renderer dff renders with; a stored
+    world is reused only by a run with the same renderer options and frames model."""
+    from focusnav.sim import FRAMES_MODEL, sensors
+
+    used: list[str] = []
+    real = sensors.DffSensor.observe
+
+    def observe(self, *a, **k):  # type: ignore[no-untyped-def]
+        used.append(self.renderer.fill_occlusion)
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(sensors.DffSensor, "observe", observe)
     out = tmp_path / "barn"
     argv = ["barn", "--dataset", str(DATA), "--worlds", "0", "--resolution", "160x120"]
     argv += ["--time-limit", "0.5", "--json", "--out", str(out)]
     assert main([*argv, "--set", "render.fill_occlusion=over"]) in (0, 1)
     capsys.readouterr()
+    assert used and set(used) == {"over"}
     stored = json.loads((out / "worlds" / "world_0.json").read_text())["settings"]
-    assert stored["render"] == {"fill_occlusion": "over"} and stored["frames_model"] == 2
+    assert stored["render"]["fill_occlusion"] == "over" and stored["frames_model"] == FRAMES_MODEL
+    used.clear()
     assert main(argv) in (0, 1)  # the default renderer: world 0 runs again
     assert "already finished" not in capsys.readouterr().err
-    assert main(argv) in (0, 1)
+    assert used and set(used) == {"summed"}
+    assert main([*argv, "--set", "render.step_px=0.5"]) in (0, 1)  # the default, spelt out
     assert "1 of 1 worlds already finished" in capsys.readouterr().err
+    # a result stored before the frames model was recorded is run again
+    path = out / "worlds" / "world_0.json"
+    old = json.loads(path.read_text())
+    del old["settings"]["frames_model"]
+    path.write_text(json.dumps(old))
+    assert main(argv) in (0, 1)
+    assert "already finished" not in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -287,6 +310,7 @@ def test_cli_barn_render_options_reach_dff_and_key_the_resume(
         (["--set", "render.fill_oclusion=over"], r"did you mean 'fill_occlusion'"),
         (["--set", "render.fill=1"], r"--set render\.fill: expected true or false"),
         (["--sensor", "ideal", "--set", "render.fill=false"], r"need --sensor dff"),
+        (["--set", "render.fill"], r"--set 'render\.fill': expected render\.KEY=VALUE"),
     ],
 )
 def test_cli_barn_bad_render_options(

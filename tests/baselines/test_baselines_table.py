@@ -64,7 +64,10 @@ def test_cells_come_from_a_sweep_and_the_rest_are_run(
 
 def _fake_metrics(**changes: object) -> dict[str, object]:
     """The metrics of a 7 s sonar run on the empty floor (as ``focusnav sim --json``)."""
+    from focusnav.sim import FRAMES_MODEL
+
     return {
+        "frames_model": FRAMES_MODEL,
         "scenario": "empty-floor",
         "seed": 0,
         "sensor": "sonar",
@@ -98,19 +101,22 @@ def test_a_metrics_json_is_reused_and_bad_paths_are_named(
     assert "bad.json: not a readable metrics JSON" in capsys.readouterr().err
 
 
-def test_a_dff_run_of_an_earlier_frames_model_is_not_reused(
+def test_a_run_of_an_earlier_frames_model_is_not_reused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """A ``dff`` cell made by an earlier default renderer (no ``frames_model``: model 1)
-    is run again, not mixed into today's table; today's model is taken."""
-    from focusnav.sim import FRAMES_MODEL
-
+    """A cell made by another simulator (no ``frames_model``: model 1, whatever the sensor,
+    for the robot and the people changed too) is run again, not mixed into today's table;
+    today's model is taken."""
     mod = _script()
-    fake = _fake_metrics(sensor="dff", simulated_time_s=0.5, render_size_px=[160, 120])
-    src = tmp_path / "metrics.json"
-    src.write_text(json.dumps(fake))
-    assert mod._reused([str(src)], {}) == {}
-    assert "made by frames model 1 (today's is" in capsys.readouterr().err
-    src.write_text(json.dumps({**fake, "frames_model": FRAMES_MODEL}))
-    (cell,) = mod._reused([str(src)], {})
-    assert cell == ("empty-floor", 0, "dff", 0.5, (160, 120))
+    for sensor in ("dff", "sonar"):
+        fake = _fake_metrics(sensor=sensor, simulated_time_s=0.5, render_size_px=[160, 120])
+        del fake["frames_model"]
+        src = tmp_path / f"{sensor}.json"
+        src.write_text(json.dumps(fake))
+        assert mod._reused([str(src)], {}) == {}
+        err = capsys.readouterr().err
+        assert "1 run(s) of frames model 1 not reused (today's is" in err
+        src.write_text(json.dumps(_fake_metrics(sensor=sensor, simulated_time_s=0.5,
+                                                render_size_px=[160, 120])))  # fmt: skip
+        (cell,) = mod._reused([str(src)], {})
+        assert cell == ("empty-floor", 0, sensor, 0.5, (160, 120))

@@ -80,6 +80,30 @@ def test_an_approacher_stays_in_its_area() -> None:
     assert min(ys) >= area[1] - 1e-9 and max(ys) <= area[3] + 1e-9
     assert min(xs) < area[0] + 0.15  # it did come to the edge nearest the robot
     assert max(xs) - min(xs) > 0.5  # and walked on from there (a waypoint, then back)
+    # a robot inside the area is approached as before, to stop_gap_m short
+    c = Crowd(_world(people=[spec]), rng=np.random.default_rng(0))
+    t = 0.0
+    while c.people[0].phase == "go" and t < 8.0:
+        t += dt
+        c.step(t, dt, 3.0, 0.0, 0.0, R)
+    p = c.people[0]
+    assert p.phase == "away"  # it got there and paused
+    assert 0.25 < math.hypot(p.x - 3.0, p.y) - R - p.spec.radius_m < 0.36
+
+
+@pytest.mark.parametrize("stop_gap", [0.0, 0.02])
+def test_an_approacher_with_a_stop_gap_under_the_keep_gap_still_pauses(stop_gap: float) -> None:
+    """People keep KEEP_GAP_M from the robot, so a smaller stop gap is never reached: the
+    approach ends at the keep gap (it had pressed against the robot for ever)."""
+    spec = PersonSpec(x=3.0, y=0.0, behaviour="approach", speed_m_s=1.0, stop_gap_m=stop_gap,
+                      pause_s=2.0)  # fmt: skip
+    c = Crowd(_world(people=[spec]), rng=np.random.default_rng(0))
+    t, dt, phases = 0.0, 0.05, set()
+    for _ in range(int(10.0 / dt)):
+        t += dt
+        c.step(t, dt, 0.0, 0.0, 0.0, R)
+        phases.add(c.people[0].phase)
+    assert "away" in phases
 
 
 def test_nobody_walks_into_the_robot() -> None:

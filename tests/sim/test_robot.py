@@ -65,6 +65,16 @@ def test_stopping_and_starting_distances_are_the_ramp_formulas(substeps: int) ->
     assert s.omega == 0.0 and s.yaw == pytest.approx(w * w / (2 * al), rel=1e-9)
 
 
+def test_a_reversal_covers_the_area_under_its_ramp() -> None:
+    """From +v commanded to -v: the speed ramps through zero for 2v/a s (covering nothing
+    net), then backs at -v."""
+    v, a = ROBOT.max_speed_m_s, ROBOT.max_accel_m_s2
+    s = RobotState(0.0, 0.0, 0.0, v=v)
+    _drive(s, -10.0, 0.0, 2.0)  # an over-limit command is clamped to -v
+    assert s.v == pytest.approx(-v)
+    assert s.x == pytest.approx(-v * (2.0 - 2 * v / a), rel=1e-9)
+
+
 def test_turn_in_place_is_ccw_positive_and_limited() -> None:
     s = RobotState(1.0, 2.0, 0.0)
     _drive(s, 0.0, 5.0, 2.0)

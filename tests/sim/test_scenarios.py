@@ -224,15 +224,44 @@ def test_the_render_option_changes_the_frames() -> None:
     assert a.frames_sha256 != b.frames_sha256
 
 
+def test_a_sweep_sweeps_the_render_options(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--set render.fill_occlusion=over,summed`` on a sweep: one episode per value, each
+    rendered with its own fill, and the store says which."""
+    import json
+
+    from focusnav.sim import run as simrun
+    from focusnav.sweep import SweepSpec, load_results, run_sweep
+
+    used: list[str] = []
+    real = simrun._build_renderer
+
+    def build(scenario):  # type: ignore[no-untyped-def]
+        r = real(scenario)
+        used.append(r.fill_occlusion)
+        return r
+
+    monkeypatch.setattr(simrun, "_build_renderer", build)
+    params = {"render.fill_occlusion": ["over", "summed"], "rig.width_px": [160],
+              "rig.height_px": [120]}  # fmt: skip
+    spec = SweepSpec(["empty-floor"], [0], 0.25, params)
+    assert run_sweep(spec, out=tmp_path, serial=True, progress=False).ok == 2
+    # each built twice: by the sweep's check of its inputs, then by the episode
+    assert sorted(used) == ["over", "over", "summed", "summed"]
+    df = load_results(tmp_path)
+    stored = sorted(json.loads(t)["render.fill_occlusion"] for t in df["params_json"])
+    assert stored == ["over", "summed"]
+
+
 @pytest.mark.parametrize(
     ("key", "value", "message"),
     [
         ("render.fill_oclusion", "over", r"render\.fill_oclusion: .*did you mean 'fill_occlusion'"),
-        ("render.fill_occlusion", "under", r"render: fill_occlusion: expected one of"),
+        ("render.fill_occlusion", "under", r"render\.fill_occlusion: expected one of"),
         ("render.fill_occlusion", 1, r"render\.fill_occlusion: expected a string, got 1"),
         ("render.fill", "yes", r"render\.fill: expected true or false, got 'yes'"),
         ("render.margin_px", True, r"render\.margin_px: expected a whole number, got True"),
-        ("render.step_px", -1, r"render: step_px: expected a positive number"),
+        ("render.step_px", -1, r"render\.step_px: expected a positive number"),
+        ("render.sensor", 1, r"render\.sensor: the sensor model is the scenario's \[sensor\]"),
         ("render.step_px", "1", r"render\.step_px: expected a number, got '1'"),
         ("render.threads", 2, r"render\.threads: 'threads' does not change the images"),
         ("render.fill.x", 1, r"expected render\.NAME"),

@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
@@ -93,21 +94,23 @@ def test_store_errors(tmp_path: Path) -> None:
 
 
 def test_a_store_of_an_earlier_frames_model_is_not_resumed(tmp_path: Path) -> None:
-    """Episodes stored by a simulator whose frames differ (an earlier default renderer)
-    are not mixed with today's: the resume is refused, naming the folder and the models,
-    and nothing in the store changes; a new folder runs, and stamps today's model."""
+    """Simulator episodes stored by another version of the simulator (an earlier default
+    renderer, robot or people) are not mixed with today's: the resume is refused, naming
+    the folder and the models, and nothing in the store changes; a new folder runs, and
+    stamps today's model. A part with a null model counts as an old one; episodes of
+    another episode function are not the simulator's and are resumed."""
     from focusnav.sim import FRAMES_MODEL
     from focusnav.sweep import SweepSpec, run_sweep
 
-    spec = SweepSpec(["doorway"], [0, 1], 60.0, fn=SYNTH)
+    small = {"rig.width_px": [160], "rig.height_px": [120]}
+    spec = SweepSpec(["empty-floor"], [0, 1], 0.25, small)  # the simulator's episodes
     out = tmp_path / "old"
     run_sweep(spec, out=out, serial=True, progress=False)
     store = ResultStore(out)
     assert set(store.frames_models().values()) == {FRAMES_MODEL}
-    first = min(store.keys())
+    first, second = sorted(store.keys())
     part = store.part_path(first)
-    old = pq.read_table(part).drop_columns(["frames_model"])  # as written before 2026-12-21
-    pq.write_table(old, part)
+    pq.write_table(pq.read_table(part).drop_columns(["frames_model"]), part)  # as before
     assert store.frames_models()[first] == 1
     before = {p.name: p.read_bytes() for p in store.path.iterdir()}
     want = (
@@ -117,5 +120,16 @@ def test_a_store_of_an_earlier_frames_model_is_not_resumed(tmp_path: Path) -> No
         run_sweep(spec, out=out, serial=True, progress=False)
     assert {p.name: p.read_bytes() for p in store.path.iterdir()} == before
     assert len(load_results(out)) == 2  # still readable
-    fresh = run_sweep(spec, out=tmp_path / "new", serial=True, progress=False)
-    assert fresh.ran == 2
+    t = pq.read_table(store.part_path(second))
+    nulls = t.set_column(t.schema.get_field_index("frames_model"), "frames_model",
+                         pa.array([None], type=pa.int64()))  # fmt: skip
+    pq.write_table(nulls, store.part_path(second))
+    assert store.frames_models()[second] == 1
+    assert run_sweep(SweepSpec(["empty-floor"], [0, 1], 0.25, small), out=tmp_path / "new",
+                     serial=True, progress=False).ran == 2  # fmt: skip
+    # a store of another episode function carries no model and is resumed as before
+    synth = SweepSpec(["doorway"], [0, 1], 60.0, fn=SYNTH)
+    run_sweep(synth, out=tmp_path / "synth", serial=True, progress=False)
+    assert ResultStore(tmp_path / "synth").frames_models() == {}
+    again = run_sweep(synth, out=tmp_path / "synth", serial=True, progress=False)
+    assert (again.skipped, again.ran) == (2, 0)

@@ -126,6 +126,9 @@ def _render_options(items: list[str], sensor: str, rig: Any) -> dict[str, Any]:
     from focusnav.cli.sim import parse_overrides
     from focusnav.sim.scenarios import _render_options as check
 
+    for item in items:
+        if "=" not in item:
+            raise InputError(f"--set {item!r}: expected render.KEY=VALUE, e.g. render.fill=false")
     overrides = parse_overrides(items)
     opts: dict[str, Any] = {}
     for key, value in overrides.items():
@@ -239,17 +242,19 @@ def run(args: argparse.Namespace) -> int:
         "time_limit_s": limit,
         "resolution": [rig.width_px, rig.height_px],
     }
+    # a resume takes a world's result only from the same simulator (robot, renderer:
+    # results stored before the model was recorded are run again) and renderer options
+    from focusnav.sim import FRAMES_MODEL
+
+    settings["frames_model"] = FRAMES_MODEL
     sensor_options: dict[str, Any] = {}
     if args.sensor == "dff":
-        from focusnav.sim import FRAMES_MODEL
         from focusnav.sim.render import Renderer
+        from focusnav.sim.scenarios import RENDER_OPTIONS
 
         renderer = Renderer(rig, **render)
         sensor_options["renderer"] = renderer
-        # what the frames depend on: a resume takes a world's result only from the same
-        # renderer (results stored before these were recorded are run again)
-        settings["frames_model"] = FRAMES_MODEL
-        settings["render"] = {"fill_occlusion": renderer.fill_occlusion, **render}
+        settings["render"] = {k: getattr(renderer, k) for k in RENDER_OPTIONS}
     done_rows: dict[int, dict[str, Any]] = {}
     if out_dir is not None:
         check_out_dir(out_dir, what="--out")

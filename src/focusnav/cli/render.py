@@ -142,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             f"--out {str(out)!r}: could not write the images ({exc.strerror or exc})"
         ) from None
+    from focusnav.sim import FRAMES_MODEL
+
     dm = depth_map(images, grid=sc.rig.grid, measure="sad")
     result = {
         "scenario": sc.name,
@@ -154,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
         ],
         "focus_m": list(sc.rig.focus_m),
         "files": files,
+        "frames_model": FRAMES_MODEL,
     }
     if args.json:
         print(json.dumps(result))

@@ -107,7 +107,8 @@ class Person:
             x0, y0, x1, y1 = self.area
             tx, ty = min(max(rx, x0), x1), min(max(ry, y0), y1)
             at_edge = (tx, ty) != (rx, ry) and math.hypot(tx - self.x, ty - self.y) < 0.1
-            if gap <= s.stop_gap_m + 0.02 or at_edge:
+            # (people keep KEEP_GAP_M from the robot: a smaller stop gap is never reached)
+            if gap <= max(s.stop_gap_m, KEEP_GAP_M) + 0.02 or at_edge:
                 self.phase, self.wait_s, self.target = "away", s.pause_s, None
                 return None
             return (tx, ty)

@@ -302,6 +302,13 @@ def simulate(
     people_rng, render_rng = np.random.default_rng(people_ss), np.random.default_rng(render_ss)
     injector: FaultSource = _build_faults(scenario, faults, np.random.default_rng(fault_ss))
 
+    if renderer is not None and getattr(scenario, "render", None):
+        raise ConfigError(
+            f"simulate: a renderer was given and scenario {scenario.name!r} has render options "
+            f"{scenario.render} (its [render] table or --set render.*), which it would ignore: "
+            "build the renderer with them (Renderer(rig, **scenario.render)), or drop them "
+            "(dataclasses.replace(scenario, render={}))"
+        )
     renderer = renderer if renderer is not None else _build_renderer(scenario)
     # interlace and motion blur need the robot's velocity; without them the renderer is
     # given none, as always (the frames of a run without them do not depend on it)

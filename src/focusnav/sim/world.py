@@ -141,7 +141,8 @@ class PersonSpec:
         Start position.
     behaviour : str
         One of :data:`BEHAVIOURS`: ``static``; ``random_walk`` (waypoints in ``area``);
-        ``approach`` (walk at the robot, stop ``stop_gap_m`` short, wait, walk away);
+        ``approach`` (walk at the robot within ``area``, stop ``stop_gap_m`` short, wait,
+        walk away);
         ``herd`` (walk alongside the robot, slightly ahead, on the side away from ``goal``
         so that the robot turns towards it).
     speed_m_s : float, m/s
@@ -149,7 +150,8 @@ class PersonSpec:
     radius_m, height_m : float, m
         The person's cylinder.
     area : (x0, y0, x1, y1) or None
-        Where waypoints are drawn (None: the world's bounds).
+        Where waypoints are drawn, and where an ``approach`` person stays (a robot outside
+        it is approached to the area's nearest point); None: the world's bounds.
     goal : (x, y) or None
         The herding goal (``herd`` only; None: the side alternates every ~20 s).
     stop_gap_m : float, m

@@ -351,8 +351,8 @@ def _check_workers(workers: int | None) -> None:
 
 
 def _refuse_other_frames(store: ResultStore, keys: set[str]) -> None:
-    """Refuse to resume a store whose episodes of this sweep another version of the
-    simulator's frames made: the table would mix two renderers' episodes."""
+    """Refuse to resume a store whose simulator episodes of this sweep (``keys``) another
+    version of the simulator made: the table would mix two simulators' episodes."""
     from focusnav.sim import FRAMES_MODEL
 
     other = {k: m for k, m in store.frames_models(keys).items() if m != FRAMES_MODEL}
@@ -361,9 +361,9 @@ def _refuse_other_frames(store: ResultStore, keys: set[str]) -> None:
     models = sorted(set(other.values()))
     raise InputError(
         f"{str(store.out)!r}: {len(other)} of this sweep's stored episodes were made by "
-        f"an earlier simulator (frames model {', '.join(map(str, models))}; today's is "
-        f"{FRAMES_MODEL}: see focusnav.sim.FRAMES_MODEL), and a resume would mix their "
-        "frames with today's. Give a new --out (the stored results stay readable: "
+        f"another version of the simulator (frames model {', '.join(map(str, models))}; "
+        f"today's is {FRAMES_MODEL}: see focusnav.sim.FRAMES_MODEL), and a resume would mix "
+        "them with today's. Give a new --out (the stored results stay readable: "
         "load_results, reproduce --report-only)"
     )
 
@@ -462,7 +462,7 @@ def run_sweep(
             file=sys.stderr,
         )
         done.discard(key)
-    _refuse_other_frames(store, seen & done)
+    _refuse_other_frames(store, {ep.key for ep, _ in todo if ep.fn == DEFAULT_EPISODE_FN} & done)
     todo = [(ep, label) for ep, label in todo if ep.key not in done]
     skipped = total - len(todo)
 

@@ -12,8 +12,9 @@ same key again replaces its part, so there are never duplicates.
 Columns of a part (one row):
 
 - ``key``, ``fn``, ``label``, ``scenario``, ``seed``, ``duration_s``, ``params_json``;
-- ``frames_model``: :data:`focusnav.sim.FRAMES_MODEL` of the simulator that ran it
-  (missing in parts written before it was recorded: model 1);
+- ``frames_model`` (episodes of the simulator's episode function): the
+  :data:`focusnav.sim.FRAMES_MODEL` of the simulator that ran it (missing in parts written
+  before it was recorded: model 1);
 - ``param.<name>`` for each parameter (tuples stored as JSON text);
 - ``status`` (``"ok"`` or ``"error"``), ``error``, ``traceback`` (text, empty when ok);
 - ``wall_time_s``, ``worker``, ``finished_at`` (UTC ISO 8601);
@@ -33,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 from focusnav._util import FocusnavError, InputError, check_out_dir
 from focusnav.sim import FRAMES_MODEL
-from focusnav.sweep._spec import Episode
+from focusnav.sweep._spec import DEFAULT_EPISODE_FN, Episode
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -142,8 +143,9 @@ def record_for(
         "seed": int(episode.seed),
         "duration_s": float(episode.duration_s),
         "params_json": _to_json(episode.overrides),
-        "frames_model": FRAMES_MODEL,
     }
+    if episode.fn == DEFAULT_EPISODE_FN:  # a simulator episode: which simulator made it
+        rec["frames_model"] = FRAMES_MODEL
     if episode.scenario_sha256:  # a scenario file: which content ran
         rec["scenario_sha256"] = episode.scenario_sha256
     for name, value in episode.params:
@@ -214,24 +216,23 @@ class ResultStore:
 
     def frames_models(self, keys: set[str] | None = None) -> dict[str, int]:
         """Key -> :data:`focusnav.sim.FRAMES_MODEL` of the simulator that made each stored
-        episode (of ``keys``, default all; 1 for a part written before the models were
-        recorded); unreadable parts are left out."""
+        episode of the simulator's episode function (of ``keys``, default all; 1 for a
+        part written before the models were recorded, or with none); episodes of other
+        functions and unreadable parts are left out."""
         pq = require("pyarrow.parquet")
         out = {}
         for key in sorted(self.keys() if keys is None else self.keys() & keys):
             path = self.part_path(key)
             try:
                 names = pq.read_schema(path).names
+                cols = ["fn", *(["frames_model"] if "frames_model" in names else [])]
+                row = _read_part(pq, path, cols).to_pylist()[0]
             except Exception:  # unreadable: corrupt() reports it
                 continue
-            if "frames_model" not in names:
-                out[key] = 1
+            if row.get("fn") != DEFAULT_EPISODE_FN:
                 continue
-            try:
-                t = _read_part(pq, path, ["frames_model"])
-            except CorruptPartError:
-                continue
-            out[key] = int(t.column("frames_model")[0].as_py())
+            value = row.get("frames_model")
+            out[key] = 1 if value is None else int(value)
         return out
 
     def corrupt(self, keys: set[str] | None = None) -> dict[str, str]:

@@ -1061,7 +1061,8 @@ def defocus_reference_layered(
         ``"summed"`` (the default) composites it after the visible layers, front to
         back, where the nearer layers' blurred coverages, added up, leave the pixel
         uncovered (tested against the thin-lens reference). ``"over"`` (the default
-        until the README's older tables were made) composites it as one more layer; a
+        before 2026-12-21, with which the README's older tables were made) composites it
+        as one more layer; a
         near surface that spans many layers (slanted, within ~0.3 m of the lens) then
         lets it show through, because layers composited over one another cover less
         than the surface they split (two half-covering layers cover 3/4).

@@ -732,6 +732,8 @@ def _unknown_option(key: str) -> str:
 
 
 def _unknown_render_option(key: str) -> str:
+    if key == "sensor":
+        return "the sensor model is the scenario's [sensor] table (--set sensor.NAME=VALUE)"
     if key in ("threads", "backend", "reuse_static", "defocus"):
         return (
             f"{key!r} does not change the images, only how fast they are made; the simulator "
@@ -769,10 +771,14 @@ def _render_options(raw: Any, rig: Rig, pre: str) -> dict[str, Any]:
     for key in ("step_px", "base_sigma_px"):
         if key in opts and (isinstance(opts[key], bool) or not isinstance(opts[key], int | float)):
             raise ConfigError(f"{pre}render.{key}: expected a number, got {opts[key]!r}")
+    if not opts:
+        return opts  # the renderer's defaults (no renderer built just to check them)
     try:
         Renderer(rig, threads=1, **opts)
     except (TypeError, ValueError) as exc:  # ConfigError is a ValueError
-        raise ConfigError(f"{pre}render: {exc}") from None
+        # the renderer names the option first ("step_px: expected ..."): render.step_px
+        named = str(exc).split(":", 1)[0] in RENDER_OPTIONS
+        raise ConfigError(f"{pre}render{'.' if named else ': '}{exc}") from None
     return opts
 
 
