@@ -232,9 +232,7 @@ def test_reproduce_report_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixtu
     df = load_results(out)
     n_ok = int((df["status"] == "ok").sum())
     assert f"in {n_ok} episodes" in text
-    from focusnav.sim import FRAMES_MODEL
-
-    assert f"- frames model: {FRAMES_MODEL}\n" in text  # which renderer made the episodes
+    assert "- frames model:" not in text  # synthetic episodes: no simulator made them
     # resumable: a second run does nothing new, the report is rewritten from the store
     main(args)
     again = json.loads(capsys.readouterr().out)
@@ -383,8 +381,11 @@ def test_the_report_names_each_frames_model_of_its_episodes() -> None:
     import pandas as pd
 
     from focusnav.sweep._reproduce import _frames_models
+    from focusnav.sweep._spec import DEFAULT_EPISODE_FN as SIM
 
-    assert _frames_models(pd.DataFrame({"key": ["a"]})) == "1"  # written before model 2
-    assert _frames_models(pd.DataFrame({"frames_model": [2.0, float("nan"), 2.0]})) == "1, 2"
-    assert _frames_models(pd.DataFrame({"frames_model": [2, 2]})) == "2"
-    assert _frames_models(pd.DataFrame()) == "none"
+    assert _frames_models(pd.DataFrame({"fn": [SIM]})) == "1"  # written before model 2
+    models = pd.DataFrame({"fn": [SIM, SIM, SIM, SYNTH], "frames_model": [2.0, None, 2.0, None]})
+    assert _frames_models(models) == "1, 2"
+    assert _frames_models(pd.DataFrame({"fn": [SIM, SIM], "frames_model": [2, 2]})) == "2"
+    assert _frames_models(pd.DataFrame({"fn": [SYNTH]})) is None  # no simulator episodes
+    assert _frames_models(pd.DataFrame()) is None

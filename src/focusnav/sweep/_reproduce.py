@@ -266,7 +266,9 @@ def reproduce(
     commit = _commit()
     if commit:
         header["commit"] = commit
-    header["frames_model"] = _frames_models(df)
+    models = _frames_models(df)
+    if models is not None:  # (episodes of another function are not the simulator's)
+        header["frames_model"] = models
     if serial:
         header["workers"] = "serial"
     elif workers is not None:
@@ -303,14 +305,18 @@ def _canon(value: Any) -> str:
     return json.dumps(_canonical(value))
 
 
-def _frames_models(df: Any) -> str:
-    """The frames models (:data:`focusnav.sim.FRAMES_MODEL`) the episodes were made with,
-    for the report's header: ``"2"``, or ``"1, 2"`` for a store of two renderers."""
-    if df is None or not len(df):
-        return "none"
-    if "frames_model" not in df:
+def _frames_models(df: Any) -> str | None:
+    """The frames models (:data:`focusnav.sim.FRAMES_MODEL`) the simulator's episodes were
+    made with, for the report's header: ``"2"``, or ``"1, 2"`` for a store of two
+    simulators; None without simulator episodes."""
+    if df is None or not len(df) or "fn" not in df:
+        return None
+    sim = df[df["fn"] == DEFAULT_EPISODE_FN]
+    if not len(sim):
+        return None
+    if "frames_model" not in sim:
         return "1"
-    models = {1 if v != v else int(v) for v in df["frames_model"]}  # NaN: a part of model 1
+    models = {1 if v != v else int(v) for v in sim["frames_model"]}  # NaN: a part of model 1
     return ", ".join(str(m) for m in sorted(models))
 
 
