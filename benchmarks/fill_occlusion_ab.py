@@ -17,17 +17,14 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
 from pathlib import Path
 
-from focusnav.sim.render import Renderer
 from focusnav.sim.render._defocus import FILL_OCCLUSIONS
 from focusnav.sim.run import simulate
 from focusnav.sim.scenarios import load_scenario
-from focusnav.sim.sensor import SensorModel
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,18 +39,11 @@ def main(argv: list[str] | None = None) -> int:
     bad = [m for m in modes if m not in FILL_OCCLUSIONS]
     if bad or not modes:
         p.error(f"--modes: expected some of {', '.join(FILL_OCCLUSIONS)}, got {args.modes!r}")
-    sc = load_scenario(args.scenario)
     for mode in modes:
-        opts = {**sc.render, "fill_occlusion": mode}  # the scenario's other render options
-        renderer = Renderer(sc.rig, sensor=SensorModel(**sc.sensor), **opts)
+        # the scenario's renderer (its sensor model and other render options) with this fill
+        sc = load_scenario(args.scenario, overrides={"render.fill_occlusion": mode})
         t0 = time.perf_counter()
-        r = simulate(
-            dataclasses.replace(sc, render={}),
-            seed=args.seed,
-            duration_s=args.duration,
-            renderer=renderer,
-            movie_frames=0,
-        )
+        r = simulate(sc, seed=args.seed, duration_s=args.duration, movie_frames=0)
         line = {
             "scenario": sc.name,
             "seed": args.seed,

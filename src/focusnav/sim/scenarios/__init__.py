@@ -765,8 +765,10 @@ def _render_options(raw: Any, rig: Rig, pre: str) -> dict[str, Any]:
     opts = _options_table(raw, "render", RENDER_OPTIONS, _unknown_render_option, pre)
     for key, kind, what in (("fill", bool, "true or false"), ("fill_occlusion", str, "a string"),
                             ("margin_px", int, "a whole number")):  # fmt: skip
-        value = opts.get(key, kind())
-        if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
+        value = opts.get(key)
+        if key in opts and (
+            not isinstance(value, kind) or (kind is not bool and isinstance(value, bool))
+        ):
             raise ConfigError(f"{pre}render.{key}: expected {what}, got {value!r}")
     for key in ("step_px", "base_sigma_px"):
         if key in opts and (isinstance(opts[key], bool) or not isinstance(opts[key], int | float)):
