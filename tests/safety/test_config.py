@@ -44,6 +44,7 @@ def test_invalid_configuration_unknown_key_did_you_mean() -> None:
         ("v_max_m_s", True, "v_max_m_s: expected a number"),
         ("resume_cycles", 0, "resume_cycles: expected an integer >= 1"),
         ("resume_cycles", 2.5, "resume_cycles"),
+        ("clear_cycles", 0, "clear_cycles: expected an integer >= 1"),
         ("dark_fraction", 1.5, r"dark_fraction: expected a fraction in \(0, 1\]"),
         ("corridor_cols", [5, 2], "corridor_cols"),
         ("expected_floor", [0, -1], "expected_floor"),

@@ -262,6 +262,53 @@ def test_sharpness_collapse_of_one_lens(rng) -> None:
     assert d.state == "fault" and kinds(d) == ["sharpness_collapse"]
 
 
+def test_a_flapping_obstruction_still_latches(rng) -> None:
+    """Collapsed every other cycle: one good cycle between does not clear the suspicion."""
+    m = monitor()
+    good = np.ones((3, 5, 8)) * np.array([3.0, 5.0, 4.0])[:, None, None]
+    bad = good.copy()
+    bad[2, :, :6] = 0.1
+    t = run_ok(m, rng, 1)
+    states = [
+        cycle(m, t + k * DT, frames(rng), sharp=bad if k % 2 == 0 else good).state
+        for k in range(3)
+    ]
+    assert states == ["ok", "ok", "fault"]
+    assert [f.kind for f in m.faults] == ["sharpness_collapse"]
+
+
+def test_a_suspicion_clears_after_clear_cycles_clean_cycles(rng) -> None:
+    """Isolated suspicious cycles, each followed by ``clear_cycles`` clean ones, never latch;
+    one clean cycle fewer and they do."""
+    good = np.ones((3, 5, 8)) * np.array([3.0, 5.0, 4.0])[:, None, None]
+    bad = good.copy()
+    bad[2, :, :6] = 0.1
+
+    def run(clean: int, clear_cycles: int) -> list[str]:
+        m = monitor(clear_cycles=clear_cycles)
+        t = run_ok(m, rng, 1)
+        pattern = ([bad] + [good] * clean) * 4
+        return [cycle(m, t + k * DT, frames(rng), sharp=s).state for k, s in enumerate(pattern)]
+
+    assert set(run(3, 3)) == {"ok"}
+    assert set(run(5, 5)) == {"ok"}
+    assert "fault" in run(2, 3)
+    assert "fault" in run(4, 5)
+
+
+def test_a_flapping_brightness_fault_still_latches(rng) -> None:
+    m = monitor()
+    t = run_ok(m, rng, 2)
+    states = []
+    for k in range(3):
+        f = frames(rng)
+        if k % 2 == 0:
+            f[1] //= 4
+        states.append(cycle(m, t + k * DT, f).state)
+    assert states == ["ok", "ok", "fault"]
+    assert [f.kind for f in m.faults] == ["brightness_mismatch"]
+
+
 def test_sharpness_collapse_threshold_is_squared_for_tenengrad(rng) -> None:
     """Legitimate defocus: the near camera's tenengrad is ~0.07-0.1x the others' on a bare
     floor (its sad ~0.5x); an obstruction is far below 0.15**2 = 0.0225."""
@@ -453,3 +500,24 @@ def test_floor_anomaly_at_run_time_needs_persistence(rng) -> None:
     states = [cycle(m, t + k * DT, frames(rng), labels=far).state for k in range(45)]
     assert states[:40] == ["ok"] * 40 and states[-1] == "fault"
     assert [f.kind for f in m.faults] == ["floor_anomaly"]
+
+
+def test_a_flapping_floor_anomaly_still_latches(rng) -> None:
+    """A drifted focus that reads the floor far in every other cycle latches after
+    ``floor_anomaly_s``; the same with a clean stretch of ``clear_cycles`` cycles in every
+    8 s does not."""
+    far = np.zeros((5, 8), dtype=np.int8)
+    m = monitor(floor_anomaly_s=10.0)
+    t = run_ok(m, rng, 2)
+    states = [
+        cycle(m, t + k * DT, frames(rng), labels=far if k % 2 == 0 else FLOOR).state
+        for k in range(44)
+    ]
+    assert states[:40] == ["ok"] * 40 and states[40] == "fault"
+    assert [f.kind for f in m.faults] == ["floor_anomaly"]
+    assert "never 3 clean cycles in a row" in m.faults[0].message
+    m = monitor(floor_anomaly_s=10.0)
+    t = run_ok(m, rng, 2)
+    for k in range(120):
+        labels = FLOOR if k % 32 >= 29 or k % 2 else far  # 3 clean cycles every 8 s
+        assert cycle(m, t + k * DT, frames(rng), labels=labels).state == "ok", k

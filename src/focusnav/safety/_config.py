@@ -115,8 +115,12 @@ class SafetyConfig:
         always an extreme of the focus order and keeps a sizeable fraction of the next one's
         sharpness.
     suspect_cycles : int
-        A suspicion (brightness or sharpness) must hold this many consecutive cycles to
-        latch.
+        A suspicion (brightness or sharpness) latches on its ``suspect_cycles``-th
+        suspicious cycle ...
+    clear_cycles : int
+        ... counted since it was last cleared: a suspicion, and the run-time floor anomaly's
+        timer, clear only after this many clean cycles in a row. A fault that flaps (bad,
+        good, bad, ...) still latches, where a reset after one good cycle never would.
     corridor_rows : int
         The forward corridor is the bottom ``corridor_rows`` rows of the depth map ...
     corridor_cols : tuple of int or None
@@ -144,7 +148,8 @@ class SafetyConfig:
         Fraction of floor cells (over all self-test frames) that must read the expected label.
     floor_anomaly_s : float, s
         A run-time floor anomaly (at least ``floor_anomaly_fraction`` of the floor cells reading
-        farther than expected) latches when it persists this long. Real dropoffs make the
+        farther than expected) latches when it persists this long (``clear_cycles`` clean
+        cycles in a row restart the timer). Real dropoffs make the
         controller stop and turn away within the 180 degree turn (~6 s), so only a drifted
         focus or a broken camera keeps the floor reading far for long.
     floor_anomaly_fraction : float
@@ -174,6 +179,7 @@ class SafetyConfig:
     sharpness_ratio: float = 0.15
     sharpness_fraction: float = 0.6
     suspect_cycles: int = 2
+    clear_cycles: int = 3
     corridor_rows: int = 2
     corridor_cols: tuple[int, int] | None = None
     unknown_stop_cells: int = 1
@@ -235,6 +241,7 @@ class SafetyConfig:
             "freeze_repeats",
             "freeze_history",
             "suspect_cycles",
+            "clear_cycles",
             "corridor_rows",
             "unknown_stop_cells",
             "resume_cycles",

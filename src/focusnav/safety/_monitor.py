@@ -270,8 +270,12 @@ class SafetyMonitor:
         window = max(self.config.freeze_history, self.config.freeze_repeats)
         self._frame_digests: list[deque[bytes]] = [deque(maxlen=window) for _ in range(n)]
         self._frame_repeated: list[deque[bool]] = [deque(maxlen=window) for _ in range(n)]
+        # per camera: suspicious cycles since the suspicion last cleared, and the clean
+        # cycles in a row since the last suspicious one
         self._bright_suspect = [0] * n
         self._sharp_suspect = [0] * n
+        self._bright_clean = [0] * n
+        self._sharp_clean = [0] * n
         self._ref_shape: tuple[int, ...] | None = None
         self._ref_dtype: np.dtype[Any] | None = None
         self._fresh = False
@@ -290,6 +294,7 @@ class SafetyMonitor:
         self._self_test_far_close = 0
         self._self_test_far_cells = 0
         self._anomaly_since: float | None = None
+        self._anomaly_clean = 0
 
     def reset(self) -> None:
         """Explicitly clear latched faults and re-arm every check (and the floor self-test).
@@ -531,6 +536,7 @@ class SafetyMonitor:
                         cfg.brightness_ratio <= ratio <= 1.0 / cfg.brightness_ratio
                     ):
                         self._bright_suspect[i] += 1
+                        self._bright_clean[i] = 0
                         if self._bright_suspect[i] >= cfg.suspect_cycles:
                             self._latch(
                                 t,
@@ -539,7 +545,9 @@ class SafetyMonitor:
                                 i,
                             )
                     else:
-                        self._bright_suspect[i] = 0
+                        self._bright_clean[i] += 1
+                        if self._bright_clean[i] >= cfg.clear_cycles:
+                            self._bright_suspect[i] = 0
         if bad_camera.any() or any(
             ev.kind in ("shape_change", "dtype_change", "desync") for ev in self._cycle_events
         ):
@@ -616,6 +624,7 @@ class SafetyMonitor:
                         frac = float(np.mean(sj[i] < ratio * others))
                         if frac >= cfg.sharpness_fraction:
                             self._sharp_suspect[i] += 1
+                            self._sharp_clean[i] = 0
                             if self._sharp_suspect[i] >= cfg.suspect_cycles:
                                 self._latch(
                                     t,
@@ -626,7 +635,9 @@ class SafetyMonitor:
                                     i,
                                 )
                         else:
-                            self._sharp_suspect[i] = 0
+                            self._sharp_clean[i] += 1
+                            if self._sharp_clean[i] >= cfg.clear_cycles:
+                                self._sharp_suspect[i] = 0
         # --- floor: self-test at start, persistent anomaly at run time
         if self.expected_floor is None:
             return
@@ -669,6 +680,7 @@ class SafetyMonitor:
             return
         farther = (floor >= 0) & (floor < exp)
         if float(np.mean(farther)) >= cfg.floor_anomaly_fraction:
+            self._anomaly_clean = 0
             if self._anomaly_since is None:
                 self._anomaly_since = t
             elif t - self._anomaly_since >= cfg.floor_anomaly_s:
@@ -676,11 +688,14 @@ class SafetyMonitor:
                     t,
                     "floor_anomaly",
                     f"the floor rows read farther than expected "
-                    f"{exp[:, 0].tolist()} for {t - self._anomaly_since:.1f} s: "
+                    f"{exp[:, 0].tolist()} for {t - self._anomaly_since:.1f} s (never "
+                    f"{cfg.clear_cycles} clean cycles in a row): "
                     f"{floor.tolist()}",
                 )
         else:
-            self._anomaly_since = None
+            self._anomaly_clean += 1
+            if self._anomaly_clean >= cfg.clear_cycles:
+                self._anomaly_since = None
 
     def report_error(self, t: float, where: str, exc: BaseException) -> None:
         """Latch ``<where>_error`` for an exception raised inside perception or control."""
