@@ -43,6 +43,31 @@ def test_local_workers_ignore_sigint_and_the_client_keeps_its_handler() -> None:
     assert signal.getsignal(signal.SIGINT) is before
 
 
+def test_ctrl_c_while_the_cluster_starts_is_not_lost(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A Ctrl-C pressed while the LocalCluster starts (seconds) used to be ignored, and the
+    sweep ran on; it is held back and raised once the cluster is up, which is closed."""
+    from focusnav.sweep import _run
+
+    real = _run._local_cluster
+    started = []
+
+    def pressed_during_start(distributed, n):
+        os.kill(os.getpid(), signal.SIGINT)
+        started.append(real(distributed, n))
+        return started[-1]
+
+    monkeypatch.setattr(_run, "_local_cluster", pressed_during_start)
+    before = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt), _run.cluster(workers=1):
+            pytest.fail("the sweep ran on after Ctrl-C")
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert len(started) == 1 and started[0].status.name == "closed"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
 def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 

@@ -190,43 +190,53 @@ def cluster(workers: int | None = None, scheduler: str | None = None) -> Iterato
     environ.pop("MALLOC_TRIM_THRESHOLD_", None)
     # Ctrl-C goes to the whole process group: the workers must not take it (each would
     # print a KeyboardInterrupt traceback); the client gets it and closes the cluster.
-    # The workers start with SIGINT ignored (inherited across the spawn), and Dask's
-    # worker preload (`dask_setup` below) ignores it again in a worker the nanny restarts.
+    # Dask's worker preload (`dask_setup` below) ignores it in each worker, also in one
+    # the nanny restarts. A Ctrl-C while the cluster starts is held back and reaches the
+    # client once the cluster is up (which then closes it): ignoring it there, as before,
+    # lost it and the sweep ran on. A worker still importing Dask when it comes (the
+    # first second or two of its start) is stopped by it, with a traceback of its own.
     preload = list(dask.config.get("distributed.worker.preload", default=[]) or [])
     if __name__ not in preload:
         preload.append(__name__)
-    with (
-        dask.config.set(
-            {
-                "distributed.scheduler.worker-saturation": 1.0,
-                "distributed.scheduler.allowed-failures": 1,
-                "distributed.nanny.pre-spawn-environ": environ,
-                "distributed.worker.preload": preload,
-            }
-        ),
-        _sigint_ignored(),
-    ):
-        try:
-            cluster = distributed.LocalCluster(
-                n_workers=n,
-                threads_per_worker=1,
-                processes=True,
-                # ":0", not None: with None the scheduler still binds its HTTP routes to 8787
-                # and warns (an error under our warning filters) when another cluster holds it.
-                dashboard_address=":0",
-                # CRITICAL: a worker that dies, or cannot start, is reported by the sweep
-                # (its episode's error column, the summary) and by the error below; Dask's
-                # own ERROR lines beside that only repeated it as log lines and tracebacks.
-                silence_logs=logging.CRITICAL,
-                memory_limit=0,  # episodes are CPU-bound; no spilling or memory-based pausing
-            )
-        except RuntimeError as exc:  # distributed: "Nanny failed to start."
-            raise FocusnavError(
-                f"could not start the sweep's {n} Dask worker process(es) ({exc}); "
-                f"{_MAIN_GUARD_HINT}"
-            ) from None
-    with cluster, distributed.Client(cluster) as client:
+    with contextlib.ExitStack() as stack:
+        with (
+            dask.config.set(
+                {
+                    "distributed.scheduler.worker-saturation": 1.0,
+                    "distributed.scheduler.allowed-failures": 1,
+                    "distributed.nanny.pre-spawn-environ": environ,
+                    "distributed.worker.preload": preload,
+                }
+            ),
+            _sigint_held(),
+        ):
+            cluster = stack.enter_context(_local_cluster(distributed, n))
+            client = stack.enter_context(distributed.Client(cluster))
         yield client
+
+
+def _local_cluster(distributed: Any, n: int) -> Any:
+    """A new ``LocalCluster`` of ``n`` one-thread worker processes (the sweep's settings)."""
+    try:
+        cluster = distributed.LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            # ":0", not None: with None the scheduler still binds its HTTP routes to 8787
+            # and warns (an error under our warning filters) when another cluster holds it.
+            dashboard_address=":0",
+            # CRITICAL: a worker that dies, or cannot start, is reported by the sweep
+            # (its episode's error column, the summary) and by the error below; Dask's
+            # own ERROR lines beside that only repeated it as log lines and tracebacks.
+            silence_logs=logging.CRITICAL,
+            memory_limit=0,  # episodes are CPU-bound; no spilling or memory-based pausing
+        )
+    except RuntimeError as exc:  # distributed: "Nanny failed to start."
+        raise FocusnavError(
+            f"could not start the sweep's {n} Dask worker process(es) ({exc}); "
+            f"{_MAIN_GUARD_HINT}"
+        ) from None
+    return cluster
 
 
 _MAIN_GUARD_HINT = (
@@ -256,18 +266,26 @@ def dask_setup(worker: Any) -> None:
 
 
 @contextlib.contextmanager
-def _sigint_ignored() -> Iterator[None]:
-    """Ignore SIGINT in this process while the block runs (child processes started in it
-    inherit the ignored disposition), then restore the previous handler. A no-op off the
-    main thread, where Python cannot set signal handlers."""
+def _sigint_held() -> Iterator[None]:
+    """Hold a Ctrl-C back while the block runs, and deliver it when the block ends.
+
+    A handler of its own records a SIGINT that arrives meanwhile; at the end the previous
+    handler is restored and the SIGINT raised again, so the previous handler (Python's
+    ``KeyboardInterrupt``) gets it then instead of it being lost, and replaces an error
+    the block raised because of it (a worker process killed by it while starting).
+    A no-op off the main thread, where Python cannot set signal handlers.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    arrived: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: arrived.append(signum))
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+        if arrived:
+            signal.raise_signal(signal.SIGINT)
 
 
 def progress_bar(total: int, *, desc: str, unit: str, enabled: bool) -> Any:
