@@ -49,13 +49,13 @@ def _reused(paths: list[str], overrides: dict[str, Any]) -> dict[Cell, tuple[dic
     found: dict[Cell, tuple[dict[str, Any], str]] = {}
     skipped: dict[Any, int] = {}
 
-    from focusnav.sim import FRAMES_MODEL
+    from focusnav.sim import FRAMES_MODEL, stored_frames_model
 
     def add(m: dict[str, Any], origin: str) -> None:
         w, h = (int(v) for v in m.get("render_size_px") or (640, 480))
         key = (str(m["scenario"]), int(m["seed"]), str(m.get("sensor", "dff")),
                float(m["simulated_time_s"]), (w, h))  # fmt: skip
-        model = m.get("frames_model", 1)  # recorded since model 2
+        model = stored_frames_model(m.get("frames_model"))  # recorded since model 2
         if model != FRAMES_MODEL:  # another renderer, robot or people: not today's runs
             skipped[model] = skipped.get(model, 0) + 1
             return

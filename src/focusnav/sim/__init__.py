@@ -3,7 +3,8 @@
 Public names: :class:`World`, :class:`WorldBuilder` (with :class:`PersonSpec`,
 :class:`CrowdSpec`, :class:`RingSpec` and :class:`Material`), :func:`world_from_dict`,
 :class:`Nomad150`, :class:`Scenario`, :func:`load_scenario`, :func:`list_scenarios`,
-:func:`simulate`, :class:`SimResult`, :func:`write_report`, :data:`FRAMES_MODEL`. The
+:func:`simulate`, :class:`SimResult`, :func:`write_report`, :data:`FRAMES_MODEL` (with
+:func:`stored_frames_model`). The
 renderer lives in :mod:`focusnav.sim.render`, the sensor model in :mod:`focusnav.sim.sensor`.
 """
 
@@ -27,6 +28,15 @@ from focusnav.sim.world import CrowdSpec, PersonSpec, RingSpec, World, WorldBuil
 #: ramps, approachers kept to their area.
 FRAMES_MODEL = 2
 
+
+def stored_frames_model(value: Any) -> int:
+    """The frames model a stored result names, as an int: 1 when it names none (``None``,
+    a NaN from a table, or missing), since only model 1's results were stored without it."""
+    if value is None or (isinstance(value, float) and value != value):
+        return 1
+    return int(value)
+
+
 __all__ = [
     "FRAMES_MODEL",
     "CrowdSpec",
@@ -41,6 +51,7 @@ __all__ = [
     "list_scenarios",
     "load_scenario",
     "simulate",
+    "stored_frames_model",
     "world_from_dict",
     "write_report",
 ]

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from focusnav._util import ConfigError, InputError
+from focusnav.sim import stored_frames_model
 from focusnav.sweep._experiments import EXPERIMENTS, Experiment, evaluate, plan, with_overrides
 from focusnav.sweep._report import (
     SENSITIVITY_DROPOFF_LABEL,
@@ -316,7 +317,7 @@ def _frames_models(df: Any) -> str | None:
         return None
     if "frames_model" not in sim:
         return "1"
-    models = {1 if v != v else int(v) for v in sim["frames_model"]}  # NaN: a part of model 1
+    models = {stored_frames_model(v) for v in sim["frames_model"]}
     return ", ".join(str(m) for m in sorted(models))
 
 

@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from focusnav._util import FocusnavError, InputError, check_out_dir
-from focusnav.sim import FRAMES_MODEL
+from focusnav.sim import FRAMES_MODEL, stored_frames_model
 from focusnav.sweep._spec import DEFAULT_EPISODE_FN, Episode
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -231,8 +231,7 @@ class ResultStore:
                 continue
             if row.get("fn") != DEFAULT_EPISODE_FN:
                 continue
-            value = row.get("frames_model")
-            out[key] = 1 if value is None else int(value)
+            out[key] = stored_frames_model(row.get("frames_model"))
         return out
 
     def corrupt(self, keys: set[str] | None = None) -> dict[str, str]:
