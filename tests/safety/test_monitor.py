@@ -270,8 +270,7 @@ def test_a_flapping_obstruction_still_latches(rng) -> None:
     bad[2, :, :6] = 0.1
     t = run_ok(m, rng, 1)
     states = [
-        cycle(m, t + k * DT, frames(rng), sharp=bad if k % 2 == 0 else good).state
-        for k in range(3)
+        cycle(m, t + k * DT, frames(rng), sharp=bad if k % 2 == 0 else good).state for k in range(3)
     ]
     assert states == ["ok", "ok", "fault"]
     assert [f.kind for f in m.faults] == ["sharpness_collapse"]

@@ -233,8 +233,7 @@ def _local_cluster(distributed: Any, n: int) -> Any:
         )
     except RuntimeError as exc:  # distributed: "Nanny failed to start."
         raise FocusnavError(
-            f"could not start the sweep's {n} Dask worker process(es) ({exc}); "
-            f"{_MAIN_GUARD_HINT}"
+            f"could not start the sweep's {n} Dask worker process(es) ({exc}); {_MAIN_GUARD_HINT}"
         ) from None
     return cluster
 
