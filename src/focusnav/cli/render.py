@@ -33,7 +33,11 @@ def register(subparsers: Any) -> None:
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("scenario", metavar="SCENARIO", help="shipped scenario name or .toml file")
+    p.add_argument(
+        "scenario",
+        metavar="SCENARIO",
+        help="shipped scenario name or a .toml or .yaml scenario file",
+    )
     p.add_argument(
         "--t",
         type=float,

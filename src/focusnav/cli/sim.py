@@ -53,7 +53,7 @@ def register(subparsers: Any) -> None:
         nargs="?",
         default=None,
         metavar="SCENARIO",
-        help="shipped scenario name or a scenario .toml file (default: empty-floor)",
+        help="shipped scenario name or a .toml or .yaml scenario file (default: empty-floor)",
     )
     p.add_argument(
         "--duration",
