@@ -24,6 +24,9 @@ __all__ = ["FloorPrediction", "Rig", "blur_diameter_m"]
 
 #: Largest |Rig.forward_m| (m): the cameras ride on the robot, not a metre off it.
 MAX_FORWARD_M = 1.0
+#: Largest Rig.height_m (m): cameras on a robot, not on a tower (and the floor's depths,
+#: height over a sine, stay finite numbers).
+MAX_HEIGHT_M = 100.0
 
 
 def blur_diameter_m(
@@ -268,6 +271,11 @@ class Rig:
         if not self.spacing_m >= 0:
             raise ConfigError(
                 f"Rig.spacing_m: expected a finite number >= 0, got {self.spacing_m!r}"
+            )
+        if not self.height_m <= MAX_HEIGHT_M:
+            raise ConfigError(
+                f"Rig.height_m: expected a mount height up to {MAX_HEIGHT_M:g} m, "
+                f"got {self.height_m!r}"
             )
         if not abs(self.forward_m) <= MAX_FORWARD_M:
             raise ConfigError(

@@ -104,6 +104,8 @@ def open_source(args: argparse.Namespace) -> Any:
                 raise InputError(f"--sweep: a focus sweep is one video, got {len(sources)}")
             return SweepSource(VideoSource(sources), focus=list(range(args.sweep, 0, -1)))
         if len(sources) < 2:
+            if not first.is_file():
+                raise InputError(f"no such video file {sources[0]!r}")
             raise InputError(
                 f"{sources[0]}: one video holds one camera; give one video per camera "
                 "(nearest first), or say --rgb or --sweep N"

@@ -49,8 +49,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--pose",
         metavar="X,Y,YAW_DEG",
-        help="robot pose in m, m, degrees (default: the start pose); a negative X needs the "
-        "= form: --pose=-1,0.5,90",
+        help="robot pose in m, m, degrees (default: the start pose), over a floor and clear of "
+        "walls and furniture; a negative X needs the = form: --pose=-1,0.5,90",
     )
     p.add_argument("--seed", type=int, default=0, metavar="N", help="episode seed (default 0)")
     p.add_argument(
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     from focusnav.sim.people import Crowd
     from focusnav.sim.report import prepare_out_dir
     from focusnav.sim.run import _build_renderer
-    from focusnav.sim.scenarios import load_scenario
+    from focusnav.sim.scenarios import check_start, load_scenario
 
     if not (math.isfinite(args.t) and args.t >= 0):
         raise ConfigError(f"--t: expected seconds >= 0, got {args.t}")
@@ -96,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
     base_z = world.floor_height(x, y)
     if not math.isfinite(base_z):
         raise ConfigError(f"--pose: ({x}, {y}) is not over any floor of {sc.name}")
+    if args.pose:  # the robot cannot stand inside a wall (the start pose is checked at load)
+        check_start(world, sc.robot, pose=(x, y), what="--pose")
     names = [f"camera_{i}.png" for i in range(sc.rig.n_cameras)]
     out = prepare_out_dir(args.out, names)  # before the work: a bad folder fails now
     # same random streams as `focusnav sim` with this seed

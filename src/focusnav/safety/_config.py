@@ -386,7 +386,7 @@ class SafetyConfig:
     def stopping_budget(self, rig: Rig | None = None) -> StoppingBudget:
         """The stopping-distance budget against the close band of ``rig``."""
         react = self.v_max_m_s * (self.latency_budget_s + self.frame_timeout_s + 2.0 * self.cycle_s)
-        brake = self.v_max_m_s**2 / (2.0 * self.decel_m_s2)
+        brake = self.v_max_m_s * self.v_max_m_s / (2.0 * self.decel_m_s2)  # inf, no OverflowError
         return StoppingBudget(react, brake, self.close_band_for(rig))
 
     def check_stopping(self, rig: Rig | None = None) -> StoppingBudget:
@@ -397,15 +397,21 @@ class SafetyConfig:
         """
         b = self.stopping_budget(rig)
         if not b.fits:
+            m = _metres
             raise ConfigError(
-                f"safety: stopping distance {b.stopping_m:.3f} m (reaction "
-                f"{b.reaction_m:.3f} m at v_max_m_s={self.v_max_m_s} over latency_budget_s="
+                f"safety: stopping distance {m(b.stopping_m)} m (reaction "
+                f"{m(b.reaction_m)} m at v_max_m_s={self.v_max_m_s} over latency_budget_s="
                 f"{self.latency_budget_s} s + frame_timeout_s={self.frame_timeout_s} s + 2 "
-                f"cycles of {self.cycle_s} s, plus braking {b.braking_m:.3f} m at "
+                f"cycles of {self.cycle_s} s, plus braking {m(b.braking_m)} m at "
                 f"decel_m_s2={self.decel_m_s2}) exceeds the close band {b.close_band_m:.3f} m; "
                 f"lower v_max_m_s or frame_timeout_s, or raise decel_m_s2"
             )
         return b
+
+
+def _metres(x: float) -> str:
+    """A distance for a message: mm precision, or 4 significant digits past a km."""
+    return f"{x:.3f}" if abs(x) < 1e3 else f"{x:.4g}"
 
 
 def _number(name: str, value: Any) -> float:

@@ -59,6 +59,7 @@ __all__ = [
     "CYLINDER_RADIUS_M",
     "FLOOR_MARGIN_M",
     "GOAL",
+    "N_WORLDS",
     "START",
     "SUCCESS_RADIUS_M",
     "BarnWorld",
@@ -76,6 +77,8 @@ __all__ = [
     "world_to_cell",
 ]
 
+#: BARN's worlds are numbered 0-299.
+N_WORLDS = 300
 CELL_M = 0.15
 CYLINDER_RADIUS_M = 0.075
 CYLINDER_HEIGHT_M = 1.0
@@ -194,8 +197,16 @@ def _load_npy(path: Path, what: str) -> NDArray[Any]:
     if not path.is_file():
         raise InputError(f"{what}: no such file {str(path)!r}")
     try:
+        with path.open("rb") as f:
+            magic = f.read(6)
+    except OSError as exc:
+        raise InputError(f"{what}: cannot read {str(path)!r}: {exc}") from None
+    if magic != b"\x93NUMPY":  # np.load would try it as a pickle, and say so
+        what_is = "an empty file" if not magic else "not a NumPy .npy file"
+        raise InputError(f"{what}: {str(path)!r} is {what_is}")
+    try:
         return np.asarray(np.load(path, allow_pickle=False))
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, EOFError) as exc:
         raise InputError(f"{what}: cannot read {str(path)!r}: {exc}") from None
 
 
@@ -300,6 +311,10 @@ def parse_worlds(spec: str) -> list[int]:
         hi = int(m.group(2)) if m.group(2) is not None else lo
         if hi < lo:
             raise InputError(f"--worlds: range {part!r} runs backwards")
+        if hi >= N_WORLDS:
+            raise InputError(
+                f"--worlds: BARN's worlds are 0-{N_WORLDS - 1}, got {part!r} (in {spec!r})"
+            )
         out.update(range(lo, hi + 1))
     return sorted(out)
 

@@ -145,11 +145,24 @@ def _build_pipeline(scenario: Scenario, pipeline: Any) -> Any:
         "omega_max_rad_s": r.max_omega_rad_s,
         "count_compute_latency": False,
     }
-    cfg = SafetyConfig.from_dict(
-        {**limits, **getattr(scenario, "safety", {})},
-        source=f"{scenario.source or scenario.name}: safety",
-    )
-    monitor = SafetyMonitor(cfg, rig=scenario.rig)
+    own = getattr(scenario, "safety", {})
+    try:
+        cfg = SafetyConfig.from_dict(
+            {**limits, **own}, source=f"{scenario.source or scenario.name}: safety"
+        )
+        monitor = SafetyMonitor(cfg, rig=scenario.rig)
+    except ConfigError as exc:
+        # name where a limit taken from the robot came from (robot.max_speed_m_s, which a
+        # --set may have raised), not only the safety key it became
+        robot_keys = {"v_max_m_s": "max_speed_m_s", "omega_max_rad_s": "max_omega_rad_s"}
+        taken = [
+            f"{key} is robot.{robot_keys[key]} = {limits[key]}"
+            for key in robot_keys
+            if key not in own and key in str(exc)
+        ]
+        if not taken:
+            raise
+        raise ConfigError(f"{exc} (here {'; '.join(taken)})") from None
     return Pipeline(rig=scenario.rig, controller=controller, measure="sad", monitor=monitor)
 
 

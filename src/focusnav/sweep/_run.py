@@ -360,11 +360,24 @@ def check_simulator_inputs(spec: SweepSpec) -> None:
                 raise ConfigError(f"sweep: scenario {scenario!r}{sets}: {exc}") from None
 
 
+#: A local cluster takes at most this many worker processes per core: each episode is
+#: CPU-bound on one thread, so more only share the cores (and 1000 on two cores hung).
+MAX_WORKERS_PER_CORE = 4
+
+
 def _check_workers(workers: int | None) -> None:
     if workers is not None and (
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
     ):
         raise ConfigError(f"--workers: expected an integer >= 1, got {workers!r}")
+    cores = os.cpu_count() or 1
+    if workers is not None and workers > MAX_WORKERS_PER_CORE * cores:
+        raise ConfigError(
+            f"--workers: {workers} worker processes on this machine's {cores} core(s); a local "
+            f"cluster takes at most {MAX_WORKERS_PER_CORE} per core "
+            f"({MAX_WORKERS_PER_CORE * cores}); for more, start a Dask cluster and give "
+            f"--scheduler"
+        )
 
 
 def _refuse_other_frames(store: ResultStore, keys: set[str]) -> None:

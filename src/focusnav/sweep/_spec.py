@@ -14,7 +14,7 @@ import json
 import math
 import re
 import tomllib
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence, Sized
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -217,13 +217,21 @@ class SweepSpec:
                 f"sweep seeds: expected a sequence of integers >= 0 such as range(4) or "
                 f"'0-3', got {seeds!r}"
             )
+        if isinstance(seeds, Sized) and len(seeds) > MAX_SEEDS:
+            raise ConfigError(
+                f"sweep seeds: {len(seeds):,} seeds; a sweep takes at most {MAX_SEEDS:,}"
+            )
         seed_list = []
         for s in seeds:
             if isinstance(s, np.integer):
                 s = int(s)
-            if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-                raise ConfigError(f"sweep seeds: expected integers >= 0, got {s!r}")
+            if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s <= MAX_SEED:
+                raise ConfigError(f"sweep seeds: expected integers from 0 to 2**63 - 1, got {s!r}")
             seed_list.append(int(s))
+            if len(seed_list) > MAX_SEEDS:
+                raise ConfigError(
+                    f"sweep seeds: more than {MAX_SEEDS:,}; a sweep takes at most that"
+                )
         if not seed_list:
             raise ConfigError("sweep seeds: expected at least one seed, got none")
         if len(set(seed_list)) != len(seed_list):
@@ -336,6 +344,13 @@ def _check_scalar(name: str, v: Any) -> bool | int | float | str:
     raise ConfigError(f"sweep parameter {name!r}: expected numbers, booleans or strings, got {v!r}")
 
 
+#: Largest seed a sweep takes: its store keeps seeds as 64-bit integers.
+MAX_SEED = 2**63 - 1
+#: Most seeds a sweep takes (a sweep of a million episodes is beyond any machine's week;
+#: a range with a typo in it should fail at once, not fill the memory).
+MAX_SEEDS = 1_000_000
+
+
 # ------------------------------------------------------------------ parsing
 def parse_seeds(text: str | int | Sequence[int]) -> list[int]:
     """Parse seeds: ``"0-9"`` (inclusive), ``"0,3,5-7"``, an int, or a list of ints.
@@ -363,6 +378,12 @@ def parse_seeds(text: str | int | Sequence[int]) -> list[int]:
         hi = int(m.group(2)) if m.group(2) is not None else lo
         if hi < lo:
             raise ConfigError(f"seeds: range {part!r} ends before it starts (in {text!r})")
+        if hi > MAX_SEED:
+            raise ConfigError(f"seeds: expected seeds up to 2**63 - 1, got {hi} (in {text!r})")
+        if len(out) + (hi - lo + 1) > MAX_SEEDS:
+            raise ConfigError(
+                f"seeds: {text!r} gives more than {MAX_SEEDS:,} seeds; a sweep takes at most that"
+            )
         out.extend(range(lo, hi + 1))
     return out
 

@@ -602,27 +602,37 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "") -> Scenario
     )
 
 
-def check_start(world: World, robot: Nomad150, *, source: str = "") -> None:
+def check_start(
+    world: World,
+    robot: Nomad150,
+    *,
+    source: str = "",
+    pose: tuple[float, float] | None = None,
+    what: str = "world.start",
+) -> None:
     """Reject a start pose where the robot's body overlaps a static primitive (a wall, a
     piece of furniture, the riser of a step) or a person: the robot never passes through
     anything, so it cannot start inside something either, and a walking person it starts
     touching would count as a contact it never drove into (a crowd is placed more than
     1 m from the start).
 
+    ``pose``: check the robot at ``(x, y)`` instead, against the static primitives only
+    (``focusnav render --pose``: the people have walked on by then), named ``what``.
+
     Raises
     ------
     ConfigError
-        Naming ``source``, ``world.start`` and what the body overlaps (its name is the
-        world file's key path unless the file named it).
+        Naming ``source``, ``what`` (``world.start``) and what the body overlaps (its name
+        is the world file's key path unless the file named it).
     """
     from focusnav.sim.metrics import CONTACT_M
     from focusnav.sim.primitives import Cylinder
 
     pre = f"{source}: " if source else ""
-    x, y, _ = world.start
+    x, y = world.start[:2] if pose is None else pose
     base = world.floor_height(x, y)
     solids: list[Any] = list(world.primitives)
-    for ps in world.people:
+    for ps in world.people if pose is None else ():
         z = world.floor_height(ps.x, ps.y)
         z = z if math.isfinite(z) else 0.0
         solids.append(Cylinder(ps.x, ps.y, ps.radius_m, z, z + ps.height_m, name=ps.name))
@@ -632,12 +642,17 @@ def check_start(world: World, robot: Nomad150, *, source: str = "") -> None:
     for p in solids:
         gap = p.distance_xy(x, y)
         if p.z1 > lo and p.z0 < hi and gap < robot.radius_m + CONTACT_M:
-            what = "overlaps" if gap < robot.radius_m else "touches"
-            raise ConfigError(
-                f"{pre}world.start: the robot's body (radius {robot.radius_m:g} m) at "
-                f"({x:g}, {y:g}) {what} {p.name or type(p).__name__!r} (its footprint is "
-                f"{gap:.3g} m from the centre; a gap under {CONTACT_M * 1e3:g} mm counts as a "
+            verb = "overlaps" if gap < robot.radius_m else "touches"
+            fix = (
                 "collision or a contact); move the start, the obstacle or the person"
+                if pose is None
+                else "collision); pick a pose clear of it"
+            )
+            raise ConfigError(
+                f"{pre}{what}: the robot's body (radius {robot.radius_m:g} m) at "
+                f"({x:g}, {y:g}) {verb} {p.name or type(p).__name__!r} (its footprint is "
+                f"{gap:.3g} m from the centre; a gap under {CONTACT_M * 1e3:g} mm counts as a "
+                f"{fix}"
             )
 
 
