@@ -213,7 +213,10 @@ def test_cli_barn_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) 
     assert "no grid_files" in capsys.readouterr().err
     if (DATA / "grid_files").is_dir():
         assert main(["barn", "--dataset", str(DATA), "--worlds", "400"]) == 2
-        assert "grid_400" in capsys.readouterr().err
+        assert "BARN's worlds are 0-299" in capsys.readouterr().err
+        if not (DATA / "grid_files" / "grid_250.npy").exists():  # one of BARN's, not shared
+            assert main(["barn", "--dataset", str(DATA), "--worlds", "250"]) == 2
+            assert "grid_250" in capsys.readouterr().err
         assert main(["barn", "--dataset", str(DATA), "--sensor", "lidar"]) == 2
 
 
