@@ -62,10 +62,11 @@ def test_ctrl_c_while_the_cluster_starts_is_not_lost(monkeypatch: pytest.MonkeyP
     try:
         with pytest.raises(KeyboardInterrupt), _run.cluster(workers=1):
             pytest.fail("the sweep ran on after Ctrl-C")
+        after = signal.getsignal(signal.SIGINT)
     finally:
-        signal.signal(signal.SIGINT, before)
+        signal.signal(signal.SIGINT, before)  # SIG_IGN in a run from a background job
     assert len(started) == 1 and started[0].status.name == "closed"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    assert after is signal.default_int_handler  # the handler of before the cluster, restored
 
 
 def _default_sigint() -> None:
