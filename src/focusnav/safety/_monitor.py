@@ -117,6 +117,29 @@ class Decision:
     events: tuple[str, ...]
 
 
+class _Suspicion:
+    """Bad cycles counted since a suspicion last cleared; it clears only after ``clear``
+    clean cycles in a row, so a fault that flaps (bad, good, bad, ...) keeps counting."""
+
+    __slots__ = ("_clean", "clear", "count")
+
+    def __init__(self, clear: int) -> None:
+        self.clear = clear
+        self.count = 0
+        self._clean = 0
+
+    def observe(self, bad: bool) -> int:
+        """Record one judged cycle; the bad cycles since the suspicion last cleared."""
+        if bad:
+            self.count += 1
+            self._clean = 0
+        else:
+            self._clean += 1
+            if self._clean >= self.clear:
+                self.count = 0
+        return self.count
+
+
 def _is_number(x: Any) -> bool:
     """:func:`~focusnav._util.is_real`, a 0-d array (what a NumPy controller may return)
     included."""
@@ -270,12 +293,9 @@ class SafetyMonitor:
         window = max(self.config.freeze_history, self.config.freeze_repeats)
         self._frame_digests: list[deque[bytes]] = [deque(maxlen=window) for _ in range(n)]
         self._frame_repeated: list[deque[bool]] = [deque(maxlen=window) for _ in range(n)]
-        # per camera: suspicious cycles since the suspicion last cleared, and the clean
-        # cycles in a row since the last suspicious one
-        self._bright_suspect = [0] * n
-        self._sharp_suspect = [0] * n
-        self._bright_clean = [0] * n
-        self._sharp_clean = [0] * n
+        clear = self.config.clear_cycles
+        self._bright_suspect = [_Suspicion(clear) for _ in range(n)]
+        self._sharp_suspect = [_Suspicion(clear) for _ in range(n)]
         self._ref_shape: tuple[int, ...] | None = None
         self._ref_dtype: np.dtype[Any] | None = None
         self._fresh = False
@@ -293,8 +313,8 @@ class SafetyMonitor:
         self._self_test_cells = 0
         self._self_test_far_close = 0
         self._self_test_far_cells = 0
+        self._anomaly = _Suspicion(clear)
         self._anomaly_since: float | None = None
-        self._anomaly_clean = 0
 
     def reset(self) -> None:
         """Explicitly clear latched faults and re-arm every check (and the floor self-test).
@@ -532,22 +552,16 @@ class SafetyMonitor:
             if med > dark_v:
                 for i in range(n):
                     ratio = means[i] / med
-                    if not bad_camera[i] and not (
+                    off = not bad_camera[i] and not (
                         cfg.brightness_ratio <= ratio <= 1.0 / cfg.brightness_ratio
-                    ):
-                        self._bright_suspect[i] += 1
-                        self._bright_clean[i] = 0
-                        if self._bright_suspect[i] >= cfg.suspect_cycles:
-                            self._latch(
-                                t,
-                                "brightness_mismatch",
-                                f"camera {i}'s mean brightness is {ratio:.2f}x the cameras' median",
-                                i,
-                            )
-                    else:
-                        self._bright_clean[i] += 1
-                        if self._bright_clean[i] >= cfg.clear_cycles:
-                            self._bright_suspect[i] = 0
+                    )
+                    if self._bright_suspect[i].observe(off) >= cfg.suspect_cycles and off:
+                        self._latch(
+                            t,
+                            "brightness_mismatch",
+                            f"camera {i}'s mean brightness is {ratio:.2f}x the cameras' median",
+                            i,
+                        )
         if bad_camera.any() or any(
             ev.kind in ("shape_change", "dtype_change", "desync") for ev in self._cycle_events
         ):
@@ -622,22 +636,16 @@ class SafetyMonitor:
                     for i in range(self.n_cameras):
                         others = np.delete(sj, i, axis=0).min(axis=0)
                         frac = float(np.mean(sj[i] < ratio * others))
-                        if frac >= cfg.sharpness_fraction:
-                            self._sharp_suspect[i] += 1
-                            self._sharp_clean[i] = 0
-                            if self._sharp_suspect[i] >= cfg.suspect_cycles:
-                                self._latch(
-                                    t,
-                                    "sharpness_collapse",
-                                    f"camera {i} is below "
-                                    f"{ratio:.4g}x the others' {measure or ''} sharpness in "
-                                    f"{frac:.0%} of the judged cells",
-                                    i,
-                                )
-                        else:
-                            self._sharp_clean[i] += 1
-                            if self._sharp_clean[i] >= cfg.clear_cycles:
-                                self._sharp_suspect[i] = 0
+                        low = frac >= cfg.sharpness_fraction
+                        if self._sharp_suspect[i].observe(low) >= cfg.suspect_cycles and low:
+                            self._latch(
+                                t,
+                                "sharpness_collapse",
+                                f"camera {i} is below "
+                                f"{ratio:.4g}x the others' {measure or ''} sharpness in "
+                                f"{frac:.0%} of the judged cells",
+                                i,
+                            )
         # --- floor: self-test at start, persistent anomaly at run time
         if self.expected_floor is None:
             return
@@ -679,8 +687,10 @@ class SafetyMonitor:
                     )
             return
         farther = (floor >= 0) & (floor < exp)
-        if float(np.mean(farther)) >= cfg.floor_anomaly_fraction:
-            self._anomaly_clean = 0
+        anomalous = float(np.mean(farther)) >= cfg.floor_anomaly_fraction
+        if self._anomaly.observe(anomalous) == 0:  # cleared (or never began)
+            self._anomaly_since = None
+        elif anomalous:
             if self._anomaly_since is None:
                 self._anomaly_since = t
             elif t - self._anomaly_since >= cfg.floor_anomaly_s:
@@ -692,10 +702,6 @@ class SafetyMonitor:
                     f"{cfg.clear_cycles} clean cycles in a row): "
                     f"{floor.tolist()}",
                 )
-        else:
-            self._anomaly_clean += 1
-            if self._anomaly_clean >= cfg.clear_cycles:
-                self._anomaly_since = None
 
     def report_error(self, t: float, where: str, exc: BaseException) -> None:
         """Latch ``<where>_error`` for an exception raised inside perception or control."""

@@ -14,7 +14,7 @@ import json
 import math
 import re
 import tomllib
-from collections.abc import Iterable, Iterator, Mapping, Sequence, Sized
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -216,10 +216,6 @@ class SweepSpec:
             raise ConfigError(
                 f"sweep seeds: expected a sequence of integers >= 0 such as range(4) or "
                 f"'0-3', got {seeds!r}"
-            )
-        if isinstance(seeds, Sized) and len(seeds) > MAX_SEEDS:
-            raise ConfigError(
-                f"sweep seeds: {len(seeds):,} seeds; a sweep takes at most {MAX_SEEDS:,}"
             )
         seed_list = []
         for s in seeds:
