@@ -69,6 +69,21 @@ def test_ctrl_c_while_the_cluster_starts_is_not_lost(monkeypatch: pytest.MonkeyP
     assert after is signal.default_int_handler  # the handler of before the cluster, restored
 
 
+def test_an_ignored_sigint_stays_ignored_while_the_cluster_starts() -> None:
+    """In a background job (SIGINT ignored) there is nothing to hold, and the workers
+    started meanwhile must inherit the ignore, so the handler is left alone."""
+    from focusnav.sweep._run import _sigint_held
+
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with _sigint_held():
+            inside = signal.getsignal(signal.SIGINT)
+        after = signal.getsignal(signal.SIGINT)
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert inside is signal.SIG_IGN and after is signal.SIG_IGN
+
+
 def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 

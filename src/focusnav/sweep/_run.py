@@ -272,9 +272,13 @@ def _sigint_held() -> Iterator[None]:
     handler is restored and the SIGINT raised again, so the previous handler (Python's
     ``KeyboardInterrupt``) gets it then instead of it being lost, and replaces an error
     the block raised because of it (a worker process killed by it while starting).
-    A no-op off the main thread, where Python cannot set signal handlers.
+    A no-op off the main thread, where Python cannot set signal handlers, and where SIGINT
+    is ignored (a background job: nothing to hold, and the workers inherit the ignore).
     """
-    if threading.current_thread() is not threading.main_thread():
+    if (
+        threading.current_thread() is not threading.main_thread()
+        or signal.getsignal(signal.SIGINT) is signal.SIG_IGN  # a background job: keep it so
+    ):  # (ignored, the workers started in the block inherit the ignore, as before)
         yield
         return
     arrived: list[int] = []
