@@ -102,6 +102,21 @@ def test_a_rig_on_a_tower_is_refused(capsys) -> None:
     assert "height_m: expected a mount height up to 100 m" in capsys.readouterr().err
 
 
+def test_an_image_too_large_to_render_is_refused(tmp_path: Path, capsys) -> None:
+    from focusnav import Rig
+    from focusnav.sim.render import MAX_IMAGE_SIDE_PX, Renderer
+
+    Renderer(Rig(width_px=MAX_IMAGE_SIDE_PX, height_px=2, grid=(1, 1)))
+    with pytest.raises(ConfigError, match=f"rig.height_px: .* at most {MAX_IMAGE_SIDE_PX} px"):
+        Renderer(Rig(width_px=8, height_px=MAX_IMAGE_SIDE_PX + 1, grid=(1, 1)))
+    out = tmp_path / "sim"
+    code = main(["sim", "--set", "rig.width_px=100000", "--duration", "1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert "rig.width_px: the renderer draws images of at most 4096 px on a side, got 100000" in err
+    assert not (out / "metrics.json").exists()
+
+
 def test_calibrate_names_a_missing_video(tmp_path: Path, capsys) -> None:
     code = main(["calibrate", str(tmp_path / "nonexist.avi"), "--out", str(tmp_path / "c.toml")])
     assert code == 2 and "no such video file" in capsys.readouterr().err

@@ -35,6 +35,11 @@ _BACKENDS = ("auto", "c", "numpy")
 #: wide already spreads a surface's texture to its mean across a third of the image.
 MAX_BLUR_PX = 48.0
 
+#: Largest image side (px) the renderer draws. ``focusnav render`` peaked at ~0.9 GB
+#: resident at 2560x1920 (~0.44 GB at 640x480), so 4096x4096 takes a few GB; a typo
+#: such as ``rig.width_px=100000`` is refused, not run for hours.
+MAX_IMAGE_SIDE_PX = 4096
+
 _POOLS: dict[int, ThreadPoolExecutor] = {}
 _POOLS_LOCK = threading.Lock()
 
@@ -183,6 +188,12 @@ class Renderer:
     ) -> None:
         if not isinstance(rig, Rig):
             raise ConfigError(f"rig: expected a focusnav.Rig, got {type(rig).__name__}")
+        for name in ("width_px", "height_px"):
+            if getattr(rig, name) > MAX_IMAGE_SIDE_PX:
+                raise ConfigError(
+                    f"rig.{name}: the renderer draws images of at most {MAX_IMAGE_SIDE_PX} px "
+                    f"on a side, got {getattr(rig, name)}"
+                )
         sensor = SensorModel() if sensor is None else sensor
         if not isinstance(sensor, SensorModel):
             raise ConfigError(f"sensor: expected a SensorModel, got {type(sensor).__name__}")
