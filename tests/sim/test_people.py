@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from focusnav._util import ConfigError
 from focusnav.sim.people import KEEP_GAP_M, Crowd
 from focusnav.sim.world import CrowdSpec, PersonSpec, RingSpec, WorldBuilder
 
@@ -180,3 +181,166 @@ def test_ring_closes_around_the_robot_and_holds_hands() -> None:
     for a in np.linspace(0, 2 * math.pi, 72, endpoint=False):
         x, y = ring.cx + 1.0 * math.cos(a), ring.cy + 1.0 * math.sin(a)
         assert min(p.distance_xy(x, y) for p in prims) < R
+
+
+# people and the world: no walking through walls, furniture or off a dropoff ---------------
+
+
+def _inside(world, x, y, radius, height):
+    """The obstacle a body at (x, y) overlaps above a 5 cm lip (the test's own geometry)."""
+    z = world.floor_height(x, y)
+    for o in world.obstacles:
+        if o.z1 > z + 0.05 and o.z0 < z + height and o.distance_xy(x, y) < radius:
+            return o
+    return None
+
+
+def _inside_anything(world, p) -> bool:
+    return _inside(world, p.x, p.y, p.spec.radius_m, p.spec.height_m) is not None
+
+
+def test_random_walkers_never_stand_inside_a_wall_or_a_pillar() -> None:
+    # their area spans a wall without a door and a pillar: waypoints on both sides
+    b = WorldBuilder(bounds=(-10, -10, 10, 10)).floor((-10, -10, 10, 10))
+    b.wall((0.0, -8.0), (0.0, 8.0), thickness=0.2)
+    b.cylinder(-3.0, 3.0, radius=0.6, height=2.0, name="pillar")
+    b.crowd(CrowdSpec(count=8, area=(-6, -6, 6, 6), mix=(("random_walk", 1.0),)))
+    w = b.build()
+    c = Crowd(w, rng=np.random.default_rng(2))
+    start = [(p.x, p.y) for p in c.people]
+    t = 0.0
+    for _ in range(1200):  # 60 s
+        t += 0.05
+        c.step(t, 0.05, 8.0, 8.0, 0.0, R)
+        for p in c.people:
+            assert not _inside_anything(w, p), (t, p.spec.name, p.x, p.y)
+            assert math.copysign(1, p.x) == math.copysign(1, start[c.people.index(p)][0])
+    # and they still walk: a waypoint behind the wall is given up for another
+    moved = [math.hypot(p.x - x, p.y - y) for p, (x, y) in zip(c.people, start, strict=True)]
+    assert min(moved) > 0.5
+
+
+def test_a_walker_slides_along_a_wall_towards_its_waypoint() -> None:
+    # the waypoint is ahead and to the side of a wall in the way: the walker turns aside
+    b = WorldBuilder(bounds=(-10, -10, 10, 10)).floor((-10, -10, 10, 10))
+    b.wall((2.0, -1.0), (2.0, 3.0), thickness=0.2, name="wall")
+    b.person(
+        PersonSpec(x=0.0, y=0.0, behaviour="random_walk", speed_m_s=1.0, area=(4, 2, 4.1, 2.1))
+    )
+    w = b.build()
+    c = Crowd(w, rng=np.random.default_rng(0))
+    p = c.people[0]
+    p.target = (4.0, 0.0)  # straight through the wall (its far end is at y = 3)
+    xs = []
+    for k in range(40):
+        c.step(0.05 * (k + 1), 0.05, -8.0, -8.0, 0.0, R)
+        assert not _inside_anything(w, p)
+        xs.append(p.x)
+    assert xs[-1] == pytest.approx(2.0 - 0.1 - p.spec.radius_m, abs=0.06)  # at the wall
+    assert abs(p.y) > 0.3  # and moving along it
+
+
+def test_people_do_not_walk_off_a_dropoff_but_do_climb_a_stair() -> None:
+    b = WorldBuilder(bounds=(-10, -10, 10, 10))
+    b.floor((-10, -10, 0, 10))  # upper level
+    b.floor((0, -10, 10, 10), z=-1.0)  # a 1 m drop beyond x = 0
+    b.floor((-10, 5, 0, 10), z=0.15)  # a 15 cm step up in the north-west
+    b.person(PersonSpec(x=-1.0, y=0.0, behaviour="random_walk", speed_m_s=1.0, area=(-6, -3, 6, 3)))
+    b.person(PersonSpec(x=-3.0, y=3.0, behaviour="random_walk", speed_m_s=1.0, area=(-6, 3, -1, 9)))
+    b.start(-8.0, -8.0)
+    w = b.build()
+    c = Crowd(w, rng=np.random.default_rng(0))
+    walker, climber = c.people
+    levels = set()
+    t = 0.0
+    for _ in range(2400):  # 120 s
+        t += 0.05
+        c.step(t, 0.05, -8.0, -8.0, 0.0, R)
+        assert w.floor_height(walker.x, walker.y) == 0.0, (t, walker.x)
+        levels.add(w.floor_height(climber.x, climber.y))
+    assert levels == {0.0, 0.15}
+
+
+def test_a_herder_keeps_out_of_a_wall_beside_the_robot() -> None:
+    # the robot drives along a wall 0.7 m to its right: the herder's spot (0.5 m to the
+    # right) is inside the wall, so it walks as close as it can, on the robot's side
+    b = WorldBuilder(bounds=(-10, -10, 10, 10)).floor((-10, -10, 10, 10))
+    b.wall((-10.0, -0.75), (10.0, -0.75), thickness=0.1, name="wall")
+    b.person(PersonSpec(x=-2.0, y=0.5, behaviour="herd", speed_m_s=1.0, goal=(0.0, 8.0)))
+    w = b.build()
+    c = Crowd(w, rng=np.random.default_rng(0))
+    p = c.people[0]
+    t, rx = 0.0, -3.0
+    for _ in range(400):
+        t += 0.05
+        rx += 0.2 * 0.05
+        c.step(t, 0.05, rx, 0.0, 0.0, R)
+        assert not _inside_anything(w, p)
+        assert p.y > -0.75  # never on the wall's far side
+        assert math.hypot(p.x - rx, p.y) - R - p.spec.radius_m >= KEEP_GAP_M - 1e-9
+
+
+def test_a_walker_backed_against_a_wall_steps_aside() -> None:
+    b = WorldBuilder(bounds=(-10, -10, 10, 10)).floor((-10, -10, 10, 10))
+    b.wall((1.5, -5.0), (1.5, 5.0), thickness=0.1, name="wall")
+    b.person(PersonSpec(x=1.2, y=0.0, behaviour="random_walk", speed_m_s=0.4))
+    w = b.build()
+    c = Crowd(w, rng=np.random.default_rng(0))
+    p = c.people[0]
+    rx = p.x - (R + p.spec.radius_m + 0.01)  # the robot drove up to it, the wall behind it
+    c.step(1.0, 0.25, rx, 0.0, 0.0, R)
+    assert not _inside_anything(w, p)
+    assert abs(p.y) > 0.05  # aside, along the wall
+    assert math.hypot(p.x - rx, p.y) > R + p.spec.radius_m + 0.01
+
+
+def test_crowds_are_placed_clear_of_obstacles() -> None:
+    b = WorldBuilder(bounds=(-10, -10, 10, 10)).floor((-10, -10, 10, 10))
+    b.box(0.0, 0.0, size=(3.0, 3.0), height=1.0, name="block")  # most of the area
+    b.crowd(CrowdSpec(count=30, area=(-2, -2, 2, 2), mix=(("static", 1.0),)))
+    b.start(-8.0, -8.0)
+    w = b.build()
+    for seed in range(5):
+        c = Crowd(w, rng=np.random.default_rng(seed))
+        assert not any(_inside_anything(w, p) for p in c.people)
+    b2 = WorldBuilder(bounds=(-10, -10, 10, 10)).floor((-10, -10, 10, 10))
+    b2.box(0.0, 0.0, size=(5.0, 5.0), height=1.0, name="block")  # all of it
+    b2.crowd(CrowdSpec(count=1, area=(-2, -2, 2, 2)))
+    b2.start(-8.0, -8.0)
+    with pytest.raises(ConfigError, match=r"crowd 0: found no place to stand in its area"):
+        Crowd(b2.build(), rng=np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("wall_y", [1.5, 2.2, 2.5])
+def test_a_ring_holds_still_rather_than_put_a_child_in_a_wall(wall_y: float) -> None:
+    b = WorldBuilder(bounds=(-10, -10, 10, 10)).floor((-10, -10, 10, 10))
+    b.wall((-10.0, wall_y), (10.0, wall_y), thickness=0.1, name="wall")
+    b.ring(RingSpec(children=8, radius_m=1.0, approach_m=1.5))
+    w = b.build()
+    c = Crowd(w, rng=np.random.default_rng(0))
+    t, rx, ry = 0.0, 0.0, 0.0
+    for k in range(1000):
+        t += 0.05
+        if k >= 200:  # the robot walks away from the wall: the ring forms or closes
+            ry -= 0.05 * 0.05
+        c.step(t, 0.05, rx, ry, 0.0, R)
+        for prim in c.primitives():
+            if prim.name.startswith("child"):
+                assert _inside(w, prim.x, prim.y, prim.radius, prim.z1 - prim.z0) is None
+                assert prim.y < wall_y  # no hands through the wall either
+    assert c.rings[0].active and c.rings[0].radius == pytest.approx(1.0)
+
+
+def test_a_person_placed_inside_furniture_is_refused_at_load(tmp_path) -> None:
+    from focusnav.sim import load_scenario
+
+    f = tmp_path / "w.toml"
+    f.write_text(
+        'name = "w"\n[world]\nbounds = [-5, -5, 5, 5]\nstart = [0, 0, 0]\n'
+        "[[world.floors]]\nrect = [-5, -5, 5, 5]\n"
+        '[[world.obstacles]]\ntype = "box"\nx = 3\ny = 0\nsize = [1, 1]\nheight = 0.7\n'
+        'name = "desk"\n'
+        '[[world.people]]\nx = 3.2\ny = 0\nbehaviour = "random_walk"\n'
+    )
+    with pytest.raises(ConfigError, match=r"world\.people\[0\]: .* stands inside 'desk'"):
+        load_scenario(str(f))

@@ -26,7 +26,9 @@ from focusnav.sim.world import CrowdSpec, PersonSpec, RingSpec, World, WorldBuil
 #: 2: the "summed" disocclusion fill (``render.fill_occlusion=over`` brings back the first
 #: fill, not model 1: the rest changed too), speeds integrated along their acceleration
 #: ramps, approachers kept to their area.
-FRAMES_MODEL = 2
+#: 3: people no longer walk through walls, furniture and plants, nor off dropoffs
+#: (:class:`focusnav.sim.people.Footing`); crowds and waypoints drawn where one can stand.
+FRAMES_MODEL = 3
 
 
 def stored_frames_model(value: Any) -> int:

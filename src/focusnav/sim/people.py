@@ -6,8 +6,18 @@ so every contact in a run is one the robot drove into. A step that would come cl
 taken around the robot instead (sideways, towards the target), or not at all; a walking
 person the robot has driven to within :data:`KEEP_GAP_M` steps back, away from it (people
 get out of the way; without it a herder and a robot that cannot see it pressed against
-each other for the rest of the run). ``static`` people stand their ground. They walk
-through furniture (the sim does not plan their paths); keep their areas clear of it.
+each other for the rest of the run). ``static`` people stand their ground.
+
+People do not walk through the world either (:class:`Footing`): a step that would put
+their body inside a wall, a piece of furniture or a plant, or onto a floor more than
+:data:`MAX_STEP_M` above or below theirs (a dropoff, not a stair), is turned 45 or 90
+degrees aside (sliding along a wall), or not taken; a walker with no step left drops its
+waypoint and draws another, and an approacher turns away. They do not plan paths: a
+waypoint behind a wall is walked towards until the wall stops them. Waypoints and crowd
+members are drawn where a person can stand. A ring forms only where its children and
+their joined hands are clear of the world, and where closing in, turning or following the
+robot would put either in an obstacle it does less (follows without closing, or without
+turning) or holds still.
 
 Behaviours (:data:`focusnav.sim.world.BEHAVIOURS`):
 
@@ -27,17 +37,84 @@ Rings            children holding hands close a circle around the robot and walk
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from focusnav._util import ConfigError
 from focusnav.sim.primitives import Box, Cylinder, Primitive
 from focusnav.sim.world import PersonSpec, Rect, RingSpec, World
 
-__all__ = ["KEEP_GAP_M", "Crowd", "Person", "Ring"]
+__all__ = ["KEEP_GAP_M", "MAX_STEP_M", "Crowd", "Footing", "Person", "Ring"]
 
 #: People stop rather than come closer than this to the robot's body (m).
 KEEP_GAP_M = 0.05
+#: People step up or down at most this much from one place to the next (m): a stair's
+#: riser, not a dropoff or a raised platform.
+MAX_STEP_M = 0.25
+#: An obstacle whose top is at most this far above a person's floor is stepped over (m).
+_LIP_M = 0.05
+#: Turns (rad) tried, in this order, when the straight step is blocked by the world.
+_DEFLECTIONS = (math.pi / 4, -math.pi / 4, math.pi / 2, -math.pi / 2)
+
+
+class Footing:
+    """Where a person can stand in ``world``: on a floor, clear of every static obstacle.
+
+    A body of ``radius`` and ``height`` stands at ``(x, y)`` when the floor there is within
+    :data:`MAX_STEP_M` of ``from_z`` and no obstacle (a primitive that is not a floor) whose
+    heights overlap the body's, above a :data:`_LIP_M` lip, comes within ``radius`` of the
+    point. A NumPy pass over the obstacles' bounding circles leaves the exact footprint test
+    to the few near ones.
+    """
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self._obstacles = world.obstacles
+        self._cx = np.array([o.x for o in self._obstacles], dtype=np.float64)
+        self._cy = np.array([o.y for o in self._obstacles], dtype=np.float64)
+        self._reach = np.array(
+            [
+                math.hypot(o.lx, o.ly) / 2 if isinstance(o, Box) else o.radius
+                for o in self._obstacles
+            ],
+            dtype=np.float64,
+        )
+
+    def blocker(
+        self, x: float, y: float, radius: float, height: float, z: float
+    ) -> Primitive | None:
+        """The first obstacle a body on floor level ``z`` at ``(x, y)`` overlaps, or None."""
+        if not self._obstacles:
+            return None
+        near = np.flatnonzero(np.hypot(self._cx - x, self._cy - y) < self._reach + radius)
+        for i in near:
+            o = self._obstacles[i]
+            if o.z1 > z + _LIP_M and o.z0 < z + height and o.distance_xy(x, y) < radius:
+                return o
+        return None
+
+    def any_blocked(
+        self, xs: Sequence[float], ys: Sequence[float], radius: float, height: float, z: float
+    ) -> bool:
+        """Whether a body on level ``z`` at any of the points overlaps an obstacle."""
+        if not self._obstacles or not xs:
+            return False
+        px, py = np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)
+        d = np.hypot(self._cx[None, :] - px[:, None], self._cy[None, :] - py[:, None])
+        for i, j in zip(*np.nonzero(d < self._reach[None, :] + radius), strict=True):
+            o = self._obstacles[j]
+            if o.z1 > z + _LIP_M and o.z0 < z + height and o.distance_xy(xs[i], ys[i]) < radius:
+                return True
+        return False
+
+    def can_stand(self, x: float, y: float, radius: float, height: float, from_z: float) -> bool:
+        """Whether the body can stand at ``(x, y)`` coming from floor level ``from_z``."""
+        z = self.world.floor_height(x, y)
+        if not abs(z - from_z) <= MAX_STEP_M:  # no floor there (-inf), or a drop or a climb
+            return False
+        return self.blocker(x, y, radius, height, z) is None
 
 
 @dataclass
@@ -69,9 +146,27 @@ class Person:
             name=s.name,
         )
 
-    def _waypoint(self, rng: np.random.Generator) -> tuple[float, float]:
+    def _waypoint(
+        self, rng: np.random.Generator, footing: Footing | None = None
+    ) -> tuple[float, float]:
+        """A random point of the area; with ``footing``, one where the person can stand
+        on their own level (up to 20 draws; the last one otherwise)."""
         x0, y0, x1, y1 = self.area
-        return (float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)))
+        z = self.world_z(footing)
+        for _ in range(20):
+            w = (float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)))
+            if footing is None or self._stands(footing, w[0], w[1], z):
+                break
+        return w
+
+    def world_z(self, footing: Footing | None) -> float:
+        """Floor level under the person (0 without a world)."""
+        if footing is None:
+            return 0.0
+        return footing.world.floor_height(self.x, self.y)
+
+    def _stands(self, footing: Footing, x: float, y: float, from_z: float) -> bool:
+        return footing.can_stand(x, y, self.spec.radius_m, self.spec.height_m, from_z)
 
     def _target(
         self,
@@ -82,6 +177,7 @@ class Person:
         ryaw: float,
         rr: float,
         rng: np.random.Generator,
+        footing: Footing | None,
     ) -> tuple[float, float] | None:
         s = self.spec
         b = s.behaviour
@@ -92,7 +188,7 @@ class Person:
             return None
         if b == "random_walk" or (b == "approach" and self.phase == "away"):
             if self.target is None:
-                self.target = self._waypoint(rng)
+                self.target = self._waypoint(rng, footing)
             if math.hypot(self.target[0] - self.x, self.target[1] - self.y) < 0.1:
                 self.target = None
                 self.wait_s = float(rng.uniform(0.0, s.pause_s))
@@ -134,18 +230,33 @@ class Person:
         ryaw: float,
         rr: float,
         rng: np.random.Generator,
+        footing: Footing | None = None,
     ) -> None:
-        """Move for ``dt`` seconds; ``(rx, ry, ryaw)`` the robot's pose, ``rr`` its radius."""
+        """Move for ``dt`` seconds; ``(rx, ry, ryaw)`` the robot's pose, ``rr`` its radius;
+        ``footing`` keeps the person out of the world's obstacles and off its dropoffs
+        (None: an open floor)."""
         s = self.spec
         walking = s.behaviour != "static" and t >= s.start_s
         ox, oy = self.x - rx, self.y - ry
         dist = math.hypot(ox, oy)
+        z = self.world_z(footing)
+
+        def free(x: float, y: float) -> bool:
+            return footing is None or self._stands(footing, x, y, z)
+
         if walking and dist - rr - s.radius_m < KEEP_GAP_M and dist > 1e-9:
             # the robot drove up to (or into) them: step back, straight away from it
+            # (or aside, along a wall behind them; hemmed in, they stay where they are)
             back = s.speed_m_s * dt
-            self.x, self.y = self.x + ox / dist * back, self.y + oy / dist * back
+            for turn in (0.0, *_DEFLECTIONS):
+                c, si = math.cos(turn), math.sin(turn)
+                nx = self.x + (c * ox - si * oy) / dist * back
+                ny = self.y + (si * ox + c * oy) / dist * back
+                if free(nx, ny):
+                    self.x, self.y = nx, ny
+                    return
             return
-        target = self._target(t, dt, rx, ry, ryaw, rr, rng)
+        target = self._target(t, dt, rx, ry, ryaw, rr, rng, footing)
         if target is None:
             return
         dx, dy = target[0] - self.x, target[1] - self.y
@@ -156,19 +267,34 @@ class Person:
         if s.behaviour == "herd":
             speed = min(1.5 * speed, d / dt)  # catch up, then settle on the spot
         step = min(speed * dt, d)
-        nx, ny = self.x + dx / d * step, self.y + dy / d * step
-        if self._clear(nx, ny, rx, ry, rr):
+        ux, uy = dx / d, dy / d
+        nx, ny = self.x + ux * step, self.y + uy * step
+        if not self._clear(nx, ny, rx, ry, rr):
+            # the straight step would touch the robot: go round it, on the side of the target
+            if dist < 1e-9:
+                return
+            tx, ty = -oy / dist, ox / dist
+            if tx * dx + ty * dy < 0:
+                tx, ty = -tx, -ty
+            nx, ny = self.x + tx * step, self.y + ty * step
+            if self._clear(nx, ny, rx, ry, rr) and free(nx, ny):
+                self.x, self.y = nx, ny
+            return
+        if free(nx, ny):
             self.x, self.y = nx, ny
             return
-        # the straight step would touch the robot: go round it, on the side of the target
-        if dist < 1e-9:
-            return
-        tx, ty = -oy / dist, ox / dist
-        if tx * dx + ty * dy < 0:
-            tx, ty = -tx, -ty
-        nx, ny = self.x + tx * step, self.y + ty * step
-        if self._clear(nx, ny, rx, ry, rr):
-            self.x, self.y = nx, ny
+        # the world is in the way: turn aside (along a wall, round a pillar), or give up
+        for turn in _DEFLECTIONS:
+            c, si = math.cos(turn), math.sin(turn)
+            nx = self.x + (c * ux - si * uy) * step
+            ny = self.y + (si * ux + c * uy) * step
+            if self._clear(nx, ny, rx, ry, rr) and free(nx, ny):
+                self.x, self.y = nx, ny
+                return
+        if s.behaviour == "random_walk" or (s.behaviour == "approach" and self.phase == "away"):
+            self.target = None  # a waypoint it cannot reach: draw another
+        elif s.behaviour == "approach":
+            self.phase, self.wait_s, self.target = "away", s.pause_s, None
 
     def _clear(self, x: float, y: float, rx: float, ry: float, rr: float) -> bool:
         """Whether standing at ``(x, y)`` keeps :data:`KEEP_GAP_M` from the robot's body."""
@@ -199,12 +325,19 @@ class Ring:
     def active(self) -> bool:
         return math.isfinite(self.cx)
 
-    def step(self, t: float, dt: float, rx: float, ry: float, rr: float) -> None:
+    def step(
+        self, t: float, dt: float, rx: float, ry: float, rr: float, footing: Footing | None = None
+    ) -> None:
+        """Close and turn the ring for ``dt`` seconds; it holds still where it would touch
+        the robot or, with ``footing``, where a child could not stand."""
         s = self.spec
         if t < s.start_s:
             return
         if not self.active:
             self.cx, self.cy, self.radius = rx, ry, s.radius_m + s.approach_m
+            if footing is not None and not self._stands(footing):
+                self.cx = math.nan  # no room for the ring here: it forms later, elsewhere
+                return
         old = (self.cx, self.cy, self.radius, self.angle)
         if self.radius > s.radius_m:
             self.radius = max(s.radius_m, self.radius - 0.5 * dt)
@@ -216,6 +349,36 @@ class Ring:
             self.cy += (ry - self.cy) * f
         if any(p.distance_xy(rx, ry) - rr < KEEP_GAP_M for p in self.primitives(0.0)):
             self.cx, self.cy, self.radius, self.angle = old  # would touch the robot: hold
+            return
+        if footing is None or self._stands(footing):
+            return
+        # a child would stand in a wall: follow the robot without closing in, or without
+        # turning either, or hold still
+        new_c = (self.cx, self.cy)
+        for radius, angle in ((old[2], self.angle), (old[2], old[3])):
+            self.cx, self.cy, self.radius, self.angle = *new_c, radius, angle
+            if self._stands(footing) and not any(
+                p.distance_xy(rx, ry) - rr < KEEP_GAP_M for p in self.primitives(0.0)
+            ):
+                return
+        self.cx, self.cy, self.radius, self.angle = old
+
+    def _stands(self, footing: Footing) -> bool:
+        """Whether every child can stand where the ring puts them (on the centre's level),
+        and no joined hands pass through an obstacle (checked every ~0.1 m of each span)."""
+        z = footing.world.floor_height(self.cx, self.cy)
+        r, h = self.spec.child_radius_m, self.spec.height_m
+        pos = self._positions()
+        if not all(footing.can_stand(x, y, r, h, z) for x, y in pos):
+            return False
+        xs: list[float] = []
+        ys: list[float] = []
+        for (ax, ay), (bx, by) in zip(pos, pos[1:] + pos[:1], strict=True):
+            n = max(2, math.ceil(math.hypot(bx - ax, by - ay) / 0.1))
+            for k in range(1, n):
+                xs.append(ax + (bx - ax) * k / n)
+                ys.append(ay + (by - ay) * k / n)
+        return not footing.any_blocked(xs, ys, 0.03, h, z)
 
     def primitives(self, floor_z: float) -> list[Primitive]:
         if not self.active:
@@ -258,6 +421,11 @@ class Ring:
         return out
 
 
+#: A crowd member's radius and height are drawn uniformly from these ranges (m).
+_CROWD_RADIUS_M = (0.18, 0.25)
+_CROWD_HEIGHT_M = (1.1, 1.9)
+
+
 class Crowd:
     """All moving people of a world, created from its specs with the episode rng.
 
@@ -271,6 +439,7 @@ class Crowd:
     def __init__(self, world: World, *, rng: np.random.Generator) -> None:
         self.world = world
         self.rng = rng
+        self.footing = Footing(world)
         self.people: list[Person] = []
         for spec in world.people:
             self.people.append(Person(spec, spec.x, spec.y, spec.area or world.bounds))
@@ -279,21 +448,31 @@ class Crowd:
             names = [b for b, _ in c.mix]
             w = np.array([wt for _, wt in c.mix], dtype=np.float64)
             for i in range(c.count):
-                for _ in range(100):  # not on the robot's start
+                for _ in range(100):  # not on the robot's start, not inside anything
                     x, y = (
                         float(rng.uniform(c.area[0], c.area[2])),
                         float(rng.uniform(c.area[1], c.area[3])),
                     )
-                    if math.hypot(x - sx, y - sy) > 1.0:
+                    # (checked for the widest and tallest body a crowd member can have)
+                    z = world.floor_height(x, y)
+                    if math.hypot(x - sx, y - sy) > 1.0 and self.footing.can_stand(
+                        x, y, _CROWD_RADIUS_M[1], _CROWD_HEIGHT_M[1], z
+                    ):
                         break
+                else:
+                    raise ConfigError(
+                        f"crowd {k}: found no place to stand in its area {list(c.area)} "
+                        "in 100 draws (clear of obstacles, on a floor, over 1 m from the "
+                        "robot's start)"
+                    )
                 behaviour = names[int(rng.choice(len(names), p=w / w.sum()))]
                 spec = PersonSpec(
                     x=x,
                     y=y,
                     behaviour=behaviour,
                     speed_m_s=float(rng.uniform(*c.speed_m_s)),
-                    radius_m=float(rng.uniform(0.18, 0.25)),
-                    height_m=float(rng.uniform(1.1, 1.9)),
+                    radius_m=float(rng.uniform(*_CROWD_RADIUS_M)),
+                    height_m=float(rng.uniform(*_CROWD_HEIGHT_M)),
                     area=c.area,
                     goal=c.goal,
                     start_s=c.start_s,
@@ -316,9 +495,9 @@ class Crowd:
     def step(self, t: float, dt: float, rx: float, ry: float, ryaw: float, rr: float) -> None:
         """Move everyone for ``dt`` seconds given the robot's pose and radius."""
         for p in self.people:
-            p.step(t, dt, rx, ry, ryaw, rr, self.rng)
+            p.step(t, dt, rx, ry, ryaw, rr, self.rng, self.footing)
         for r in self.rings:
-            r.step(t, dt, rx, ry, rr)
+            r.step(t, dt, rx, ry, rr, self.footing)
 
     def primitives(self) -> list[Primitive]:
         """The people as primitives standing on the floor under them."""

@@ -611,7 +611,8 @@ def check_start(
     what: str = "world.start",
 ) -> None:
     """Reject a start pose where the robot's body overlaps a static primitive (a wall, a
-    piece of furniture, the riser of a step) or a person: the robot never passes through
+    piece of furniture, the riser of a step) or a person, and a person who starts inside
+    an obstacle or over no floor: the robot never passes through
     anything, so it cannot start inside something either, and a walking person it starts
     touching would count as a contact it never drove into (a crowd is placed more than
     1 m from the start).
@@ -653,6 +654,27 @@ def check_start(
                 f"({x:g}, {y:g}) {verb} {p.name or type(p).__name__!r} (its footprint is "
                 f"{gap:.3g} m from the centre; a gap under {CONTACT_M * 1e3:g} mm counts as a "
                 f"{fix}"
+            )
+    if pose is None:
+        _check_people(world, pre)
+
+
+def _check_people(world: World, pre: str) -> None:
+    """Reject a person who starts inside an obstacle or over no floor: people do not walk
+    through the world (:class:`focusnav.sim.people.Footing`), so they could never leave."""
+    from focusnav.sim.people import Footing
+
+    footing = Footing(world)
+    for ps in world.people:
+        z = world.floor_height(ps.x, ps.y)
+        if not math.isfinite(z):
+            raise ConfigError(f"{pre}{ps.name}: ({ps.x:g}, {ps.y:g}) is not over any floor")
+        b = footing.blocker(ps.x, ps.y, ps.radius_m, ps.height_m, z)
+        if b is not None:
+            raise ConfigError(
+                f"{pre}{ps.name}: a person of radius {ps.radius_m:g} m at ({ps.x:g}, "
+                f"{ps.y:g}) stands inside {b.name or type(b).__name__!r}; people do not walk "
+                "through obstacles, so move the person or the obstacle"
             )
 
 
