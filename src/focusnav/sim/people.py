@@ -461,7 +461,7 @@ class Crowd:
                         break
                 else:
                     raise ConfigError(
-                        f"crowd {k}: found no place to stand in its area {list(c.area)} "
+                        f"world.crowds[{k}]: found no place to stand in its area {list(c.area)} "
                         "in 100 draws (clear of obstacles, on a floor, over 1 m from the "
                         "robot's start)"
                     )
