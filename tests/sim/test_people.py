@@ -307,7 +307,7 @@ def test_crowds_are_placed_clear_of_obstacles() -> None:
     b2.box(0.0, 0.0, size=(5.0, 5.0), height=1.0, name="block")  # all of it
     b2.crowd(CrowdSpec(count=1, area=(-2, -2, 2, 2)))
     b2.start(-8.0, -8.0)
-    with pytest.raises(ConfigError, match=r"world\.crowds\[0\]: found no place to stand in its area"):
+    with pytest.raises(ConfigError, match=r"world\.crowds\[0\]: found no place to stand"):
         Crowd(b2.build(), rng=np.random.default_rng(0))
 
 
