@@ -59,6 +59,12 @@ _LIP_M = 0.05
 _DEFLECTIONS = (math.pi / 4, -math.pi / 4, math.pi / 2, -math.pi / 2)
 
 
+def _turned(ux: float, uy: float, turn: float) -> tuple[float, float]:
+    """The vector ``(ux, uy)`` turned by ``turn`` rad (counter-clockwise)."""
+    c, si = math.cos(turn), math.sin(turn)
+    return c * ux - si * uy, si * ux + c * uy
+
+
 class Footing:
     """Where a person can stand in ``world``: on a floor, clear of every static obstacle.
 
@@ -86,28 +92,21 @@ class Footing:
         self, x: float, y: float, radius: float, height: float, z: float
     ) -> Primitive | None:
         """The first obstacle a body on floor level ``z`` at ``(x, y)`` overlaps, or None."""
-        if not self._obstacles:
-            return None
-        near = np.flatnonzero(np.hypot(self._cx - x, self._cy - y) < self._reach + radius)
-        for i in near:
-            o = self._obstacles[i]
-            if o.z1 > z + _LIP_M and o.z0 < z + height and o.distance_xy(x, y) < radius:
-                return o
-        return None
+        return self.first_blocker([x], [y], radius, height, z)
 
-    def any_blocked(
+    def first_blocker(
         self, xs: Sequence[float], ys: Sequence[float], radius: float, height: float, z: float
-    ) -> bool:
-        """Whether a body on level ``z`` at any of the points overlaps an obstacle."""
+    ) -> Primitive | None:
+        """The first obstacle a body on level ``z`` at any of the points overlaps, or None."""
         if not self._obstacles or not xs:
-            return False
+            return None
         px, py = np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)
         d = np.hypot(self._cx[None, :] - px[:, None], self._cy[None, :] - py[:, None])
         for i, j in zip(*np.nonzero(d < self._reach[None, :] + radius), strict=True):
             o = self._obstacles[j]
             if o.z1 > z + _LIP_M and o.z0 < z + height and o.distance_xy(xs[i], ys[i]) < radius:
-                return True
-        return False
+                return o
+        return None
 
     def can_stand(self, x: float, y: float, radius: float, height: float, from_z: float) -> bool:
         """Whether the body can stand at ``(x, y)`` coming from floor level ``from_z``."""
@@ -152,14 +151,14 @@ class Person:
         """A random point of the area; with ``footing``, one where the person can stand
         on their own level (up to 20 draws; the last one otherwise)."""
         x0, y0, x1, y1 = self.area
-        z = self.world_z(footing)
+        z = self._floor_z(footing)
         for _ in range(20):
             w = (float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)))
             if footing is None or self._stands(footing, w[0], w[1], z):
                 break
         return w
 
-    def world_z(self, footing: Footing | None) -> float:
+    def _floor_z(self, footing: Footing | None) -> float:
         """Floor level under the person (0 without a world)."""
         if footing is None:
             return 0.0
@@ -239,7 +238,7 @@ class Person:
         walking = s.behaviour != "static" and t >= s.start_s
         ox, oy = self.x - rx, self.y - ry
         dist = math.hypot(ox, oy)
-        z = self.world_z(footing)
+        z = self._floor_z(footing)
 
         def free(x: float, y: float) -> bool:
             return footing is None or self._stands(footing, x, y, z)
@@ -249,9 +248,8 @@ class Person:
             # (or aside, along a wall behind them; hemmed in, they stay where they are)
             back = s.speed_m_s * dt
             for turn in (0.0, *_DEFLECTIONS):
-                c, si = math.cos(turn), math.sin(turn)
-                nx = self.x + (c * ox - si * oy) / dist * back
-                ny = self.y + (si * ox + c * oy) / dist * back
+                bx, by = _turned(ox, oy, turn)
+                nx, ny = self.x + bx / dist * back, self.y + by / dist * back
                 if free(nx, ny):
                     self.x, self.y = nx, ny
                     return
@@ -285,9 +283,8 @@ class Person:
             return
         # the world is in the way: turn aside (along a wall, round a pillar), or give up
         for turn in _DEFLECTIONS:
-            c, si = math.cos(turn), math.sin(turn)
-            nx = self.x + (c * ux - si * uy) * step
-            ny = self.y + (si * ux + c * uy) * step
+            tx, ty = _turned(ux, uy, turn)
+            nx, ny = self.x + tx * step, self.y + ty * step
             if self._clear(nx, ny, rx, ry, rr) and free(nx, ny):
                 self.x, self.y = nx, ny
                 return
@@ -347,7 +344,7 @@ class Ring:
             f = min(s.follow_m_s * dt, d) / d
             self.cx += (rx - self.cx) * f
             self.cy += (ry - self.cy) * f
-        if any(p.distance_xy(rx, ry) - rr < KEEP_GAP_M for p in self.primitives(0.0)):
+        if self._touches(rx, ry, rr):
             self.cx, self.cy, self.radius, self.angle = old  # would touch the robot: hold
             return
         if footing is None or self._stands(footing):
@@ -357,11 +354,13 @@ class Ring:
         new_c = (self.cx, self.cy)
         for radius, angle in ((old[2], self.angle), (old[2], old[3])):
             self.cx, self.cy, self.radius, self.angle = *new_c, radius, angle
-            if self._stands(footing) and not any(
-                p.distance_xy(rx, ry) - rr < KEEP_GAP_M for p in self.primitives(0.0)
-            ):
+            if self._stands(footing) and not self._touches(rx, ry, rr):
                 return
         self.cx, self.cy, self.radius, self.angle = old
+
+    def _touches(self, rx: float, ry: float, rr: float) -> bool:
+        """Whether a child or the hands come within :data:`KEEP_GAP_M` of the robot's body."""
+        return any(p.distance_xy(rx, ry) - rr < KEEP_GAP_M for p in self.primitives(0.0))
 
     def _stands(self, footing: Footing) -> bool:
         """Whether every child can stand where the ring puts them (on the centre's level),
@@ -378,7 +377,7 @@ class Ring:
             for k in range(1, n):
                 xs.append(ax + (bx - ax) * k / n)
                 ys.append(ay + (by - ay) * k / n)
-        return not footing.any_blocked(xs, ys, 0.03, h, z)
+        return footing.first_blocker(xs, ys, 0.03, h, z) is None
 
     def primitives(self, floor_z: float) -> list[Primitive]:
         if not self.active:
